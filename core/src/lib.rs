@@ -1,0 +1,1 @@
+//! Body Reshape core
