@@ -156,11 +156,9 @@ fn landmarks(
 }
 
 /// One subject's shape vector (skin vertices then joint centres, metres) and its attributes.
-fn subject_row(
-    tpl: &Template,
-    pop: &Population,
-    s: &Subject,
-) -> Result<(Vec<f32>, [f64; ATTRIBUTE_COUNT]), ModelError> {
+type Row = (Vec<f32>, [f64; ATTRIBUTE_COUNT]);
+
+fn subject_row(tpl: &Template, pop: &Population, s: &Subject) -> Result<Row, ModelError> {
     let off = pop.offsets(s, tpl.base.vertices.len())?;
     let pos = |i: usize| -> [f32; 3] {
         let (b, d) = (tpl.base.vertices[i], off[i]);
@@ -184,7 +182,7 @@ fn subject_row(
 }
 
 /// Trace of the sample covariance of shape rows.
-fn total_variance(rows: &[(Vec<f32>, [f64; ATTRIBUTE_COUNT])]) -> f64 {
+fn total_variance(rows: &[Row]) -> f64 {
     let n = rows.len() as f64;
     let d = rows[0].0.len();
     (0..d)
@@ -225,7 +223,7 @@ pub fn build(
         held.len(),
         nl
     ));
-    let gen = |list: &[Subject]| -> Result<Vec<(Vec<f32>, [f64; ATTRIBUTE_COUNT])>, ModelError> {
+    let gen = |list: &[Subject]| -> Result<Vec<Row>, ModelError> {
         list.par_iter()
             .map(|s| subject_row(&tpl, &pop, s))
             .collect()

@@ -26,8 +26,14 @@ pub fn encode(model: &BodyModel) -> Result<Vec<u8>, ModelError> {
 
 /// Check the header, length and checksum, decode, then validate the contents.
 pub fn decode(bytes: &[u8]) -> Result<BodyModel, ModelError> {
-    if bytes.len() < HEADER || &bytes[..8] != MAGIC {
+    if bytes.len() < MAGIC.len() || &bytes[..8] != MAGIC {
         return Err(ModelError::NotAModel);
+    }
+    if bytes.len() < HEADER {
+        return Err(ModelError::Truncated {
+            expected: HEADER as u64,
+            found: bytes.len() as u64,
+        });
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
     if version != FORMAT_VERSION {

@@ -42,14 +42,14 @@ impl std::fmt::Display for ModelError {
         match self {
             ModelError::Io(m) => write!(f, "body model: {m}"),
             ModelError::Asset(m) => write!(f, "MakeHuman assets: {m}"),
-            ModelError::NotAModel => write!(f, "not a Body Reshape model file (bad magic)"),
+            ModelError::NotAModel => write!(f, "not a Body Reshape body model file (bad magic)"),
             ModelError::Version { found, expected } => write!(
                 f,
                 "body model format version {found} is not supported (this build reads version {expected})"
             ),
             ModelError::Truncated { expected, found } => write!(
                 f,
-                "body model file is truncated: payload has {found} of {expected} bytes"
+                "body model file is truncated: {found} of {expected} bytes"
             ),
             ModelError::Checksum => {
                 write!(f, "body model file is corrupt: checksum mismatch")
@@ -105,6 +105,22 @@ pub struct BodyModel {
 pub struct RestShape {
     pub vertices: Vec<[f32; 3]>,
     pub joints: [Point3<f64>; JOINT_COUNT],
+}
+
+impl RestShape {
+    /// Split a flattened shape vector (vertices then joints) as `rest_shape_into` writes it.
+    pub fn from_flat(flat: &[f32], vertex_count: usize) -> RestShape {
+        let nv = vertex_count;
+        let vertices = flat[..3 * nv]
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        let joints = std::array::from_fn(|j| {
+            let c = &flat[3 * (nv + j)..3 * (nv + j) + 3];
+            Point3::new(c[0] as f64, c[1] as f64, c[2] as f64)
+        });
+        RestShape { vertices, joints }
+    }
 }
 
 /// A posed body.
@@ -170,16 +186,7 @@ impl BodyModel {
     pub fn rest_shape(&self, shape: &[f64]) -> RestShape {
         let mut flat = Vec::new();
         self.rest_shape_into(shape, &mut flat);
-        let nv = self.vertex_count;
-        let vertices = flat[..3 * nv]
-            .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2]])
-            .collect();
-        let joints = std::array::from_fn(|j| {
-            let c = &flat[3 * (nv + j)..3 * (nv + j) + 3];
-            Point3::new(c[0] as f64, c[1] as f64, c[2] as f64)
-        });
-        RestShape { vertices, joints }
+        RestShape::from_flat(&flat, self.vertex_count)
     }
 
     /// Pose a rest shape: skinned vertices into `out`, posed joint positions returned.

@@ -109,43 +109,43 @@ mod tests {
     use super::*;
 
     #[test]
-    fn recovers_a_planted_low_rank_spectrum() {
-        // 300 samples in 500 dims with variances 9, 4, 1 along three orthogonal directions
-        // plus tiny isotropic noise: the first three components carry them.
-        let (n, d) = (300, 500);
+    fn matches_the_dense_eigendecomposition() {
+        // 300 samples in 400 dims with a decaying spectrum; the randomised top 10 must equal
+        // the exact eigenpairs of the sample covariance.
+        let (n, d) = (300, 400);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let dirs: Vec<Vec<f64>> = (0..3)
-            .map(|k| (0..d).map(|j| if j % 3 == k { 1.0 } else { 0.0 }).collect())
-            .map(|v: Vec<f64>| {
-                let nrm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
-                v.into_iter().map(|a| a / nrm).collect()
-            })
-            .collect();
-        let sd = [3.0, 2.0, 1.0];
-        let mut x = DMatrix::zeros(n, d);
-        for i in 0..n {
-            let a: Vec<f64> = sd
-                .iter()
-                .map(|s| s * StandardNormal.sample(&mut rng) as f64)
-                .collect();
-            for j in 0..d {
-                let noise: f64 = StandardNormal.sample(&mut rng);
-                x[(i, j)] = 5.0 + (0..3).map(|k| a[k] * dirs[k][j]).sum::<f64>() + 1e-3 * noise;
-            }
+        let mix = DMatrix::from_fn(d, d, |_, _| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            z
+        });
+        let mut x = DMatrix::from_fn(n, d, |_, j| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            z * 0.8f64.powi(j as i32)
+        }) * mix.transpose();
+        x.add_scalar_mut(3.0);
+        let mut centred = x.clone();
+        for j in 0..d {
+            let m = centred.column(j).mean();
+            centred.column_mut(j).add_scalar_mut(-m);
         }
-        let p = pca(&mut x, 3, 7);
-        for k in 0..3 {
-            let rel = p.variances[k] / (sd[k] * sd[k]);
-            assert!((0.75..1.3).contains(&rel), "component {k}: {rel}");
+        let cov = centred.tr_mul(&centred) / (n - 1) as f64;
+        let dense = SymmetricEigen::new(cov.clone());
+        let mut order: Vec<usize> = (0..d).collect();
+        order.sort_by(|&a, &b| dense.eigenvalues[b].total_cmp(&dense.eigenvalues[a]));
+
+        let mean0 = x.column(0).mean();
+        let p = pca(&mut x, 10, 7);
+        assert!((p.total_variance - cov.trace()).abs() < 1e-9 * cov.trace());
+        assert!((p.mean[0] - mean0).abs() < 1e-12);
+        for (k, &o) in order.iter().take(10).enumerate() {
+            let ev = dense.eigenvalues[o];
+            assert!((p.variances[k] - ev).abs() < 1e-8 * ev, "eigenvalue {k}");
             let dot: f64 = p.components[k]
                 .iter()
-                .zip(&dirs[k])
+                .zip(dense.eigenvectors.column(o).iter())
                 .map(|(a, b)| a * b)
                 .sum();
-            assert!(dot.abs() > 0.999, "component {k} direction {dot}");
+            assert!(dot.abs() > 1.0 - 1e-8, "component {k} direction {dot}");
         }
-        assert!((p.mean[0] - 5.0).abs() < 0.5);
-        let explained: f64 = p.variances.iter().sum::<f64>() / p.total_variance;
-        assert!(explained > 0.99);
     }
 }

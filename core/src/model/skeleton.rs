@@ -285,6 +285,10 @@ pub fn joint_transforms(
     g
 }
 
+/// Influences below this are noise in the rig's weights (e.g. a right-hand vertex weighted
+/// 0.0006 to the left forearm) and are dropped.
+pub const MIN_WEIGHT: f32 = 0.01;
+
 /// Skinning: at most four (joint, weight) influences per vertex, weights summing to one.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Skin {
@@ -336,7 +340,8 @@ impl Skin {
         );
     }
 
-    /// Merge per-bone weights onto joints, keep the four largest, normalise.
+    /// Merge per-bone weights onto joints, drop stray influences below [`MIN_WEIGHT`], keep the
+    /// four largest, normalise.
     pub fn from_joint_weights(per_vertex: &[Vec<(usize, f32)>]) -> Skin {
         let mut joints = Vec::with_capacity(per_vertex.len());
         let mut weights = Vec::with_capacity(per_vertex.len());
@@ -344,6 +349,12 @@ impl Skin {
             let mut acc = [0f32; JOINT_COUNT];
             for &(j, w) in infl {
                 acc[j] += w;
+            }
+            let top_weight = acc.iter().copied().fold(0.0, f32::max);
+            for a in acc.iter_mut() {
+                if *a < MIN_WEIGHT && *a < top_weight {
+                    *a = 0.0;
+                }
             }
             let mut order: Vec<usize> = (0..JOINT_COUNT).collect();
             order.sort_by(|&a, &b| acc[b].total_cmp(&acc[a]).then(a.cmp(&b)));
