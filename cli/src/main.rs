@@ -3,6 +3,7 @@
 
 mod model_cmd;
 mod picture;
+mod synth_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -24,12 +25,15 @@ enum Command {
         #[command(subcommand)]
         command: model_cmd::ModelCommand,
     },
+    /// Render synthetic footage with exact ground truth (frames, mattes, truth.track).
+    Synth(synth_cmd::SynthArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model { command } => model_cmd::run(command),
+        Command::Synth(args) => synth_cmd::run(args),
     };
     if let Err(e) = result {
         eprintln!("bodyreshape: {e}");

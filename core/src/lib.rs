@@ -1,5 +1,13 @@
 //! Body Reshape core: all the maths of the pipeline, with no OFX.
 //!
 //! - [`model`]: the morphable body model (PCA shape, skeleton, skinning, semantic attributes).
+//! - [`camera`]: scaled orthographic and calibrated perspective views.
+//! - [`trackfile`]: the versioned track file Body Track writes and Body Reshape reads.
+//! - [`render`]: projection, rasterisation and silhouettes of the posed body.
+//! - [`synth`]: synthetic footage with exact ground truth for measuring tracking and reshaping.
 
+pub mod camera;
 pub mod model;
+pub mod render;
+pub mod synth;
+pub mod trackfile;

@@ -1,0 +1,64 @@
+//! Projection and rasterisation of the posed body: the visibility buffer (which triangle is
+//! seen at each pixel centre, with barycentrics) that the synthetic renderer shades and the
+//! silhouette that tracking and the ground-truth checks compare with mattes.
+
+mod raster;
+
+pub use raster::{rasterize, Visibility, NO_TRIANGLE};
+
+use crate::camera::Camera;
+use crate::model::{BodyModel, Pose};
+
+/// Nearest depth a perspective camera renders (metres).
+pub const NEAR: f64 = 0.01;
+
+/// Project vertices to (u, v, depth) pixels.
+pub fn project(camera: &Camera, vertices: &[[f32; 3]]) -> Vec<[f64; 3]> {
+    vertices
+        .iter()
+        .map(|v| camera.project([v[0] as f64, v[1] as f64, v[2] as f64]))
+        .collect()
+}
+
+/// Depth below which a triangle is not drawn: behind a perspective camera's near plane; an
+/// orthographic camera sees everything.
+pub fn min_depth(camera: &Camera) -> f64 {
+    match camera {
+        Camera::ScaledOrthographic { .. } => f64::NEG_INFINITY,
+        Camera::Perspective { .. } => NEAR,
+    }
+}
+
+/// Visibility of the body with pose Φ and shape Λ through a camera.
+pub fn visibility(model: &BodyModel, pose: &Pose, shape: &[f64], camera: &Camera) -> Visibility {
+    let posed = model.pose(pose, shape);
+    let uvz = project(camera, &posed.vertices);
+    let [w, h] = camera.image_size();
+    rasterize(
+        &uvz,
+        &model.triangles,
+        w as usize,
+        h as usize,
+        min_depth(camera),
+    )
+}
+
+/// Binary silhouette (0 / 255 per pixel, rows top to bottom).
+pub fn silhouette(model: &BodyModel, pose: &Pose, shape: &[f64], camera: &Camera) -> Vec<u8> {
+    visibility(model, pose, shape, camera).mask()
+}
+
+/// Intersection over union of two binary masks (non-zero = inside); 1 when both are empty.
+pub fn iou(a: &[u8], b: &[u8]) -> f64 {
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (*x != 0, *y != 0);
+        inter += (x && y) as usize;
+        union += (x || y) as usize;
+    }
+    if union == 0 {
+        1.0
+    } else {
+        inter as f64 / union as f64
+    }
+}
