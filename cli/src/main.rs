@@ -4,6 +4,7 @@
 mod model_cmd;
 mod picture;
 mod synth_cmd;
+mod track_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -27,6 +28,13 @@ enum Command {
     },
     /// Render synthetic footage with exact ground truth (frames, mattes, truth.track).
     Synth(synth_cmd::SynthArgs),
+    /// Track the body in a clip (frames + mattes) and write a track file.
+    Track(track_cmd::TrackArgs),
+    /// Measure results.
+    Eval {
+        #[command(subcommand)]
+        command: track_cmd::EvalCommand,
+    },
 }
 
 fn main() {
@@ -34,6 +42,8 @@ fn main() {
     let result = match cli.command {
         Command::Model { command } => model_cmd::run(command),
         Command::Synth(args) => synth_cmd::run(args),
+        Command::Track(args) => track_cmd::run_track(args),
+        Command::Eval { command } => track_cmd::run_eval(command),
     };
     if let Err(e) = result {
         eprintln!("bodyreshape: {e}");

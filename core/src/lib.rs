@@ -5,9 +5,13 @@
 //! - [`trackfile`]: the versioned track file Body Track writes and Body Reshape reads.
 //! - [`render`]: projection, rasterisation and silhouettes of the posed body.
 //! - [`synth`]: synthetic footage with exact ground truth for measuring tracking and reshaping.
+//! - [`eval`]: tracking accuracy against ground truth and mattes.
+//! - [`track`]: the body tracker (features, silhouette fitting, local and global optimisation).
 
 pub mod camera;
+pub mod eval;
 pub mod model;
 pub mod render;
 pub mod synth;
+pub mod track;
 pub mod trackfile;

@@ -220,7 +220,7 @@ impl Pose {
 /// Hinge axis of a knee or elbow in the current rest shape: perpendicular to the parent bone and
 /// the forward axis, signed so that positive flexion moves the knee's child backward and the
 /// elbow's child forward.
-fn hinge_axis(rest: &[Point3<f64>; JOINT_COUNT], j: usize) -> Vector3<f64> {
+pub(crate) fn hinge_axis(rest: &[Point3<f64>; JOINT_COUNT], j: usize) -> Vector3<f64> {
     let p = PARENTS[j].expect("hinges have parents");
     let bone = rest[j] - rest[p];
     let z = Vector3::z();

@@ -1,0 +1,172 @@
+//! `bodyreshape track` and `bodyreshape eval track`.
+
+use bodyreshape_core::eval::evaluate;
+use bodyreshape_core::track::{image::Gray, mask::Mask, track, TrackOptions};
+use bodyreshape_core::trackfile::Track;
+use clap::{Args, Subcommand};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+#[derive(Args)]
+pub struct TrackArgs {
+    /// Folder of frames (PNG, sorted by name).
+    #[arg(long)]
+    frames: PathBuf,
+    /// Folder of mattes with the same file names (alpha or grey: ≥ 50 % is the person).
+    #[arg(long)]
+    masks: PathBuf,
+    /// Keyframes the shape is solved on.
+    #[arg(long, default_value_t = 20)]
+    keyframes: usize,
+    /// Frame number of the first file.
+    #[arg(long, default_value_t = 1)]
+    first_frame: i64,
+    #[arg(long, default_value_t = 25.0)]
+    fps: f64,
+    /// Body model file (default: the embedded model).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Output track file.
+    #[arg(short = 'o', long = "out")]
+    out: PathBuf,
+}
+
+#[derive(Subcommand)]
+pub enum EvalCommand {
+    /// Accuracy of a track: silhouette IoU against mattes and, with --truth, 2D joint error.
+    Track {
+        #[arg(long)]
+        track: PathBuf,
+        #[arg(long)]
+        truth: Option<PathBuf>,
+        /// Folder of mattes named like the frames (0001.png for frame 1).
+        #[arg(long)]
+        masks: PathBuf,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Print JSON (the only format; kept for scripts).
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// PNG files of a folder, sorted by name.
+pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let rd =
+        std::fs::read_dir(dir).map_err(|e| format!("cannot read folder {}: {e}", dir.display()))?;
+    let mut v: Vec<PathBuf> = rd
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(format!("{} holds no PNG frames", dir.display()));
+    }
+    Ok(v)
+}
+
+fn load_matte(p: &Path) -> Result<(usize, usize, Vec<u8>), String> {
+    let img = image::open(p).map_err(|e| format!("cannot read matte {}: {e}", p.display()))?;
+    let a = if img.color().has_alpha() {
+        img.to_rgba8().pixels().map(|p| p.0[3]).collect()
+    } else {
+        img.to_luma8().into_raw()
+    };
+    Ok((img.width() as usize, img.height() as usize, a))
+}
+
+pub fn run_track(a: TrackArgs) -> Result<(), String> {
+    let model = crate::model_cmd::load(a.model.as_ref())?;
+    let files = list_images(&a.frames)?;
+    let mut grays = Vec::new();
+    let mut mattes = Vec::new();
+    for f in &files {
+        let img = image::open(f)
+            .map_err(|e| format!("cannot read frame {}: {e}", f.display()))?
+            .to_rgb8();
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        grays.push(Gray::from_rgb8(w, h, img.as_raw()));
+        let name = f.file_name().expect("a file");
+        let mp = a.masks.join(name);
+        if !mp.is_file() {
+            return Err(format!(
+                "missing matte {} for frame {}",
+                mp.display(),
+                f.display()
+            ));
+        }
+        let (mw, mh, alpha) = load_matte(&mp)?;
+        if (mw, mh) != (w, h) {
+            return Err(format!(
+                "matte {} is {mw}×{mh}, frame is {w}×{h}",
+                mp.display()
+            ));
+        }
+        mattes.push(Mask::from_alpha(w, h, &alpha));
+    }
+    let opts = TrackOptions {
+        keyframes: a.keyframes,
+        ..Default::default()
+    };
+    let t0 = std::time::Instant::now();
+    let progress = |stage: &str, done: usize, total: usize| {
+        eprint!("\rtrack: {stage:<14} {done:>5}/{total:<5}");
+        if done == total {
+            eprintln!();
+        }
+        let _ = std::io::stderr().flush();
+        true
+    };
+    let (t, timings) = track(
+        &model,
+        &grays,
+        &mattes,
+        a.first_frame,
+        a.fps,
+        &opts,
+        &progress,
+    )
+    .map_err(|e| e.to_string())?;
+    t.write(&a.out).map_err(|e| e.to_string())?;
+    println!(
+        "{}",
+        serde_json::json!({
+            "out": a.out,
+            "frames": files.len(),
+            "seconds": t0.elapsed().as_secs_f64(),
+            "seconds_per_frame": t0.elapsed().as_secs_f64() / files.len() as f64,
+            "stages": timings,
+        })
+    );
+    Ok(())
+}
+
+pub fn run_eval(c: EvalCommand) -> Result<(), String> {
+    let EvalCommand::Track {
+        track,
+        truth,
+        masks,
+        model,
+        json: _,
+    } = c;
+    let model = crate::model_cmd::load(model.as_ref())?;
+    let t = Track::read(&track, Some(model.hash())).map_err(|e| e.to_string())?;
+    let truth = truth
+        .map(|p| Track::read(&p, Some(model.hash())).map_err(|e| e.to_string()))
+        .transpose()?;
+    let matte = |f: i64| {
+        load_matte(&masks.join(format!("{f:04}.png")))
+            .ok()
+            .map(|m| m.2)
+    };
+    let ev = evaluate(&model, &t, truth.as_ref(), &matte, 0);
+    if ev.frames.is_empty() {
+        return Err(format!(
+            "no matte in {} matches a tracked frame (expected 0001.png …)",
+            masks.display()
+        ));
+    }
+    println!("{}", serde_json::to_string_pretty(&ev).expect("json"));
+    Ok(())
+}

@@ -1,0 +1,150 @@
+//! Tracking accuracy against ground truth and mattes: 2D joint error (pixels and % of body
+//! height), silhouette IoU per frame, and fit error.
+
+use crate::camera::Camera;
+use crate::model::{BodyModel, JOINT_COUNT};
+use crate::render;
+use crate::trackfile::Track;
+use serde::Serialize;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct FrameEval {
+    pub frame: i64,
+    /// IoU of the re-projected model and the matte.
+    pub iou: f64,
+    /// IoU of the re-projected model and the true silhouette (with ground truth).
+    pub iou_truth: Option<f64>,
+    pub fit_error: f64,
+    /// Mean and max 2D joint error (pixels); absent without ground truth.
+    pub joint_mean_px: Option<f64>,
+    pub joint_max_px: Option<f64>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct TrackEval {
+    pub frames: Vec<FrameEval>,
+    pub mean_iou: f64,
+    pub min_iou: f64,
+    pub mean_iou_truth: Option<f64>,
+    pub min_iou_truth: Option<f64>,
+    /// Share of frames with IoU ≥ 0.8.
+    pub frames_iou_ge_080: f64,
+    pub mean_fit_error: f64,
+    pub body_height_px: Option<f64>,
+    pub joint_mean_px: Option<f64>,
+    pub joint_max_px: Option<f64>,
+    pub joint_mean_pct_height: Option<f64>,
+    pub joint_max_pct_height: Option<f64>,
+}
+
+fn project_joints(cam: &Camera, joints: &[[f64; 3]; JOINT_COUNT]) -> Vec<[f64; 2]> {
+    joints
+        .iter()
+        .map(|j| {
+            let p = cam.project(*j);
+            [p[0], p[1]]
+        })
+        .collect()
+}
+
+/// Height of the truth body in pixels: rest height seen at the pelvis's depth.
+fn height_px(model: &BodyModel, truth: &Track, cam: &Camera, pelvis: [f64; 3]) -> f64 {
+    let rest = model.rest_shape(&truth.shape);
+    let (lo, hi) = rest
+        .vertices
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), v| {
+            (l.min(v[1] as f64), h.max(v[1] as f64))
+        });
+    let a = cam.project(pelvis);
+    let b = cam.project([pelvis[0], pelvis[1] + (hi - lo), pelvis[2]]);
+    (a[1] - b[1]).abs()
+}
+
+/// Evaluate view `view` of a track against mattes (frame → 0/255 matte) and, when given, the
+/// true track.
+pub fn evaluate(
+    model: &BodyModel,
+    track: &Track,
+    truth: Option<&Track>,
+    mattes: &dyn Fn(i64) -> Option<Vec<u8>>,
+    view: usize,
+) -> TrackEval {
+    let cam = &track.views[view];
+    let mut frames = Vec::new();
+    let mut heights = Vec::new();
+    for f in &track.frames {
+        let Some(matte) = mattes(f.frame) else {
+            continue;
+        };
+        let sil = render::silhouette(model, &f.pose, &track.shape, cam);
+        let iou = render::iou(&sil, &matte);
+        let (mut jm, mut jx, mut it) = (None, None, None);
+        if let Some(tf) = truth.and_then(|t| t.frame(f.frame)) {
+            let truth = truth.expect("present");
+            let tcam = &truth.views[view];
+            let a = project_joints(cam, &model.pose(&f.pose, &track.shape).joints);
+            let tj = model.pose(&tf.pose, &truth.shape).joints;
+            let b = project_joints(tcam, &tj);
+            let e: Vec<f64> = a
+                .iter()
+                .zip(&b)
+                .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
+                .collect();
+            jm = Some(e.iter().sum::<f64>() / e.len() as f64);
+            jx = Some(e.iter().copied().fold(0.0, f64::max));
+            heights.push(height_px(model, truth, tcam, tj[0]));
+            it = Some(render::iou(
+                &sil,
+                &render::silhouette(model, &tf.pose, &truth.shape, tcam),
+            ));
+        }
+        frames.push(FrameEval {
+            frame: f.frame,
+            iou,
+            iou_truth: it,
+            fit_error: f.views[view].fit_error,
+            joint_mean_px: jm,
+            joint_max_px: jx,
+        });
+    }
+    let n = frames.len().max(1) as f64;
+    let mean = |v: &dyn Fn(&FrameEval) -> f64| frames.iter().map(v).sum::<f64>() / n;
+    let with_truth: Vec<&FrameEval> = frames
+        .iter()
+        .filter(|f| f.joint_mean_px.is_some())
+        .collect();
+    let body_height_px =
+        (!heights.is_empty()).then(|| heights.iter().sum::<f64>() / heights.len() as f64);
+    let joint_mean_px = (!with_truth.is_empty()).then(|| {
+        with_truth
+            .iter()
+            .map(|f| f.joint_mean_px.unwrap_or(0.0))
+            .sum::<f64>()
+            / with_truth.len() as f64
+    });
+    let joint_max_px = (!with_truth.is_empty()).then(|| {
+        with_truth
+            .iter()
+            .map(|f| f.joint_max_px.unwrap_or(0.0))
+            .fold(0.0, f64::max)
+    });
+    let pct = |v: Option<f64>| v.zip(body_height_px).map(|(a, h)| 100.0 * a / h);
+    let truth_ious: Vec<f64> = frames.iter().filter_map(|f| f.iou_truth).collect();
+    TrackEval {
+        mean_iou_truth: (!truth_ious.is_empty())
+            .then(|| truth_ious.iter().sum::<f64>() / truth_ious.len() as f64),
+        min_iou_truth: (!truth_ious.is_empty())
+            .then(|| truth_ious.iter().copied().fold(1.0, f64::min)),
+        mean_iou: mean(&|f| f.iou),
+        min_iou: frames.iter().map(|f| f.iou).fold(1.0, f64::min),
+        frames_iou_ge_080: frames.iter().filter(|f| f.iou >= 0.8).count() as f64 / n,
+        mean_fit_error: mean(&|f| f.fit_error),
+        body_height_px,
+        joint_mean_pct_height: pct(joint_mean_px),
+        joint_max_pct_height: pct(joint_max_px),
+        joint_mean_px,
+        joint_max_px,
+        frames,
+    }
+}

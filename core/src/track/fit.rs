@@ -1,0 +1,428 @@
+//! One frame's fit (paper Eq. 1–2): Levenberg-Marquardt over the pose (and optionally the
+//! shape) on the silhouette term — model contour → matte edge through the matte's signed
+//! distance, and matte contour → nearest model contour point — plus the feature term (a surface
+//! point seen under a feature at t−1 must project onto the feature at t) and priors (temporal
+//! smoothness, shape Mahalanobis prior; joint limits by projection). Correspondences are
+//! re-established after every accepted step (ICP style).
+
+use super::kinematics::{apply_step, Kinematics};
+use super::mask::{feature_transform, Mask};
+use crate::camera::Camera;
+use crate::model::{BodyModel, Pose, RestShape, POSE_DOFS};
+use crate::render::{self, Visibility, NO_TRIANGLE};
+use nalgebra::{DMatrix, DVector, Vector3};
+use std::collections::HashMap;
+
+/// A surface point (barycentric in a triangle) that should project to `target`.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceObs {
+    pub triangle: u32,
+    pub bary: [f64; 3],
+    pub target: [f64; 2],
+}
+
+#[derive(Clone, Debug)]
+pub struct FitSettings {
+    pub iterations: usize,
+    /// Use every n-th contour pixel.
+    pub stride: usize,
+    pub w_silhouette: f64,
+    pub w_feature: f64,
+    /// Residual per radian (or per pixel of root motion) of change from the previous frame.
+    pub w_smooth: f64,
+    pub w_shape_prior: f64,
+    /// Correspondences farther than this (pixels) are ignored.
+    pub max_distance: f64,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        FitSettings {
+            iterations: 12,
+            stride: 2,
+            w_silhouette: 1.0,
+            w_feature: 0.5,
+            w_smooth: 4.0,
+            w_shape_prior: 3.0,
+            max_distance: 80.0,
+        }
+    }
+}
+
+/// What a frame's fit is judged against.
+pub struct FrameTarget<'a> {
+    pub matte: &'a Mask,
+    pub contour: &'a [usize],
+    pub features: &'a [SurfaceObs],
+    pub previous: Option<&'a Pose>,
+}
+
+/// Model silhouette at a pose: visibility and the contour pixels.
+pub struct ModelView {
+    pub vis: Visibility,
+    pub contour: Vec<usize>,
+}
+
+pub fn model_view(model: &BodyModel, rest: &RestShape, pose: &Pose, cam: &Camera) -> ModelView {
+    let mut posed = Vec::new();
+    model.pose_rest(pose, rest, &mut posed);
+    let uvz = render::project(cam, &posed);
+    let [w, h] = cam.image_size();
+    let vis = render::rasterize(
+        &uvz,
+        &model.triangles,
+        w as usize,
+        h as usize,
+        render::min_depth(cam),
+    );
+    let (w, h) = (w as usize, h as usize);
+    let inside = |i: usize| vis.triangle[i] != NO_TRIANGLE;
+    let contour = (0..w * h)
+        .filter(|&i| {
+            if !inside(i) {
+                return false;
+            }
+            let (x, y) = (i % w, i / w);
+            x == 0
+                || y == 0
+                || x == w - 1
+                || y == h - 1
+                || !inside(i - 1)
+                || !inside(i + 1)
+                || !inside(i - w)
+                || !inside(i + w)
+        })
+        .collect();
+    ModelView { vis, contour }
+}
+
+/// d(u, v)/d(X) of a camera at a world point: 2 × 3.
+fn projection_jacobian(cam: &Camera, p: Vector3<f64>) -> [[f64; 3]; 2] {
+    match cam {
+        Camera::ScaledOrthographic { scale, .. } => [[*scale, 0.0, 0.0], [0.0, -*scale, 0.0]],
+        Camera::Perspective { k, r, t, .. } => {
+            let c: [f64; 3] =
+                std::array::from_fn(|i| r[i][0] * p.x + r[i][1] * p.y + r[i][2] * p.z + t[i]);
+            let iz = 1.0 / c[2];
+            // d(x/z, y/z)/dc, then K's 2 × 2 part, then R.
+            let dn = [[iz, 0.0, -c[0] * iz * iz], [0.0, iz, -c[1] * iz * iz]];
+            let du = [
+                [
+                    k[0][0] * dn[0][0] + k[0][1] * dn[1][0],
+                    k[0][0] * dn[0][1] + k[0][1] * dn[1][1],
+                    k[0][0] * dn[0][2] + k[0][1] * dn[1][2],
+                ],
+                [k[1][1] * dn[1][0], k[1][1] * dn[1][1], k[1][1] * dn[1][2]],
+            ];
+            std::array::from_fn(|a| {
+                std::array::from_fn(|b| (0..3).map(|i| du[a][i] * r[i][b]).sum())
+            })
+        }
+    }
+}
+
+/// Accumulates the normal equations of weighted residuals.
+struct Normal {
+    h: DMatrix<f64>,
+    g: DVector<f64>,
+    cost: f64,
+    sil_sq: f64,
+    sil_n: usize,
+}
+
+impl Normal {
+    fn new(p: usize) -> Normal {
+        Normal {
+            h: DMatrix::zeros(p, p),
+            g: DVector::zeros(p),
+            cost: 0.0,
+            sil_sq: 0.0,
+            sil_n: 0,
+        }
+    }
+    fn add(&mut self, r: f64, j: &[f64]) {
+        self.cost += r * r;
+        for a in 0..j.len() {
+            if j[a] == 0.0 {
+                continue;
+            }
+            self.g[a] += j[a] * r;
+            for b in a..j.len() {
+                self.h[(a, b)] += j[a] * j[b];
+            }
+        }
+    }
+}
+
+/// Posed surface points with their Jacobians (pose columns, then shape columns).
+struct Points<'a> {
+    model: &'a BodyModel,
+    rest: &'a RestShape,
+    kin: Kinematics,
+    with_shape: bool,
+    cache: HashMap<u32, (Vector3<f64>, Vec<[f64; 3]>)>,
+}
+
+impl Points<'_> {
+    fn vertex(&mut self, v: u32) -> &(Vector3<f64>, Vec<[f64; 3]>) {
+        let (model, rest, kin, with_shape) = (self.model, self.rest, &self.kin, self.with_shape);
+        self.cache.entry(v).or_insert_with(|| {
+            let mut jac = [[0.0; 3]; POSE_DOFS];
+            let mut sj = Vec::new();
+            let p = kin.vertex(
+                model,
+                rest,
+                v as usize,
+                &mut jac,
+                with_shape.then_some(&mut sj),
+            );
+            let mut cols = jac.to_vec();
+            cols.extend(sj);
+            (p, cols)
+        })
+    }
+
+    fn surface(&mut self, tri: u32, bary: [f64; 3]) -> (Vector3<f64>, Vec<[f64; 3]>) {
+        let t = self.model.triangles[tri as usize];
+        let mut p = Vector3::zeros();
+        let mut cols: Vec<[f64; 3]> = Vec::new();
+        for k in 0..3 {
+            let (pk, ck) = self.vertex(t[k]).clone();
+            p += bary[k] * pk;
+            if cols.is_empty() {
+                cols = vec![[0.0; 3]; ck.len()];
+            }
+            for (c, d) in cols.iter_mut().zip(&ck) {
+                (0..3).for_each(|i| c[i] += bary[k] * d[i]);
+            }
+        }
+        (p, cols)
+    }
+}
+
+fn bary_at(vis: &Visibility, i: usize) -> [f64; 3] {
+    let [b1, b2] = vis.bary[i].map(|b| b as f64);
+    [1.0 - b1 - b2, b1, b2]
+}
+
+/// Linearised energy at a pose/shape: cost, normal equations and RMS silhouette error (px).
+#[allow(clippy::too_many_arguments)]
+fn linearise(
+    model: &BodyModel,
+    rest: &RestShape,
+    shape: &[f64],
+    pose: &Pose,
+    cam: &Camera,
+    target: &FrameTarget,
+    s: &FitSettings,
+    with_shape: bool,
+) -> (Normal, ModelView) {
+    let view = model_view(model, rest, pose, cam);
+    let m = if with_shape { model.shape_count() } else { 0 };
+    let np = POSE_DOFS + m;
+    let mut ne = Normal::new(np);
+    let mut pts = Points {
+        model,
+        rest,
+        kin: Kinematics::new(model, rest, pose, with_shape),
+        with_shape,
+        cache: HashMap::new(),
+    };
+    let w = target.matte.width;
+    let mut row = vec![0.0; np];
+    let project_row =
+        |row: &mut Vec<f64>, p: Vector3<f64>, cols: &[[f64; 3]], grad: [f64; 2], weight: f64| {
+            let jp = projection_jacobian(cam, p);
+            let a: [f64; 3] = std::array::from_fn(|i| grad[0] * jp[0][i] + grad[1] * jp[1][i]);
+            for (r, c) in row.iter_mut().zip(cols) {
+                *r = weight * (a[0] * c[0] + a[1] * c[1] + a[2] * c[2]);
+            }
+        };
+    // Model contour → matte edge: r = SDF_matte(π(P)).
+    for &i in view.contour.iter().step_by(s.stride) {
+        let (p, cols) = pts.surface(view.vis.triangle[i], bary_at(&view.vis, i));
+        let uv = cam.project([p.x, p.y, p.z]);
+        let (d, grad) = target.matte.sdf_at(uv[0], uv[1]);
+        if d.abs() > s.max_distance {
+            continue;
+        }
+        project_row(&mut row, p, &cols, grad, s.w_silhouette);
+        ne.add(s.w_silhouette * d, &row);
+        ne.sil_sq += d * d;
+        ne.sil_n += 1;
+    }
+    // Matte contour → nearest model contour point: r = π(P) − pixel, both coordinates.
+    let mw = view.vis.width;
+    let mut seeds = vec![false; view.vis.triangle.len()];
+    for &i in &view.contour {
+        seeds[i] = true;
+    }
+    let (dist, nearest) = feature_transform(&seeds, mw, view.vis.height);
+    for &i in target.contour.iter().step_by(s.stride) {
+        if (dist[i] as f64) > s.max_distance || nearest[i] == u32::MAX {
+            continue;
+        }
+        let j = nearest[i] as usize;
+        let (p, cols) = pts.surface(view.vis.triangle[j], bary_at(&view.vis, j));
+        let uv = cam.project([p.x, p.y, p.z]);
+        let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
+        for axis in 0..2 {
+            let grad = if axis == 0 { [1.0, 0.0] } else { [0.0, 1.0] };
+            project_row(&mut row, p, &cols, grad, s.w_silhouette);
+            let r = uv[axis] - px[axis];
+            ne.add(s.w_silhouette * r, &row);
+            ne.sil_sq += r * r;
+            ne.sil_n += 1;
+        }
+    }
+    // Features: the surface point under a feature at t−1 follows it (Cauchy-weighted).
+    for f in target.features {
+        let (p, cols) = pts.surface(f.triangle, f.bary);
+        let uv = cam.project([p.x, p.y, p.z]);
+        let r = [uv[0] - f.target[0], uv[1] - f.target[1]];
+        let n = (r[0] * r[0] + r[1] * r[1]).sqrt();
+        let robust = s.w_feature / (1.0 + (n / 4.0).powi(2)).sqrt();
+        for (grad, ra) in [([1.0, 0.0], r[0]), ([0.0, 1.0], r[1])] {
+            project_row(&mut row, p, &cols, grad, robust);
+            ne.add(robust * ra, &row);
+        }
+    }
+    // Priors: smoothness to the previous frame, shape Mahalanobis.
+    let scale = match cam {
+        Camera::ScaledOrthographic { scale, .. } => *scale,
+        Camera::Perspective { k, .. } => k[0][0] / 4.0,
+    };
+    if let Some(prev) = target.previous {
+        for d in 0..POSE_DOFS {
+            let unit = if d < 3 { scale } else { 1.0 };
+            let wgt = s.w_smooth * unit * if d < 6 { 0.1 } else { 1.0 };
+            let mut j = vec![0.0; np];
+            j[d] = wgt;
+            let diff = pose.0[d] - prev.0[d];
+            ne.add(wgt * diff, &j);
+        }
+    }
+    if with_shape {
+        for k in 0..m {
+            let mut j = vec![0.0; np];
+            j[POSE_DOFS + k] = s.w_shape_prior;
+            ne.add(s.w_shape_prior * shape[k], &j);
+        }
+    }
+    // Mirror the upper triangle.
+    for a in 0..np {
+        for b in 0..a {
+            ne.h[(a, b)] = ne.h[(b, a)];
+        }
+    }
+    (ne, view)
+}
+
+pub struct FitResult {
+    pub pose: Pose,
+    pub shape: Vec<f64>,
+    /// RMS silhouette residual (pixels).
+    pub error: f64,
+    pub view: ModelView,
+}
+
+/// Levenberg-Marquardt from `pose` (and `shape`, optimised only when `solve_shape`).
+pub fn fit(
+    model: &BodyModel,
+    shape: &[f64],
+    pose: &Pose,
+    cam: &Camera,
+    target: &FrameTarget,
+    s: &FitSettings,
+    solve_shape: bool,
+) -> FitResult {
+    let mut shape = shape.to_vec();
+    let mut rest = model.rest_shape(&shape);
+    let mut pose = pose.clamped();
+    let (mut ne, mut view) = linearise(model, &rest, &shape, &pose, cam, target, s, solve_shape);
+    let mut mu = 1e-3;
+    for _ in 0..s.iterations {
+        let np = ne.g.len();
+        let mut a = ne.h.clone();
+        for d in 0..np {
+            a[(d, d)] += mu * a[(d, d)] + 1e-6;
+        }
+        let Some(step) = a.cholesky().map(|c| c.solve(&(-&ne.g))) else {
+            mu *= 10.0;
+            continue;
+        };
+        let new_pose = apply_step(&pose, &step.as_slice()[..POSE_DOFS]);
+        let new_shape: Vec<f64> = if solve_shape {
+            shape
+                .iter()
+                .zip(&step.as_slice()[POSE_DOFS..])
+                .map(|(a, b)| a + b)
+                .collect()
+        } else {
+            shape.clone()
+        };
+        let new_rest = if solve_shape {
+            model.rest_shape(&new_shape)
+        } else {
+            rest.clone()
+        };
+        let (ne2, view2) = linearise(
+            model,
+            &new_rest,
+            &new_shape,
+            &new_pose,
+            cam,
+            target,
+            s,
+            solve_shape,
+        );
+        if ne2.cost < ne.cost {
+            let gain = (ne.cost - ne2.cost) / ne.cost.max(1e-12);
+            pose = new_pose;
+            shape = new_shape;
+            rest = new_rest;
+            ne = ne2;
+            view = view2;
+            mu = (mu * 0.3).max(1e-7);
+            if gain < 1e-4 {
+                break;
+            }
+        } else {
+            mu *= 10.0;
+            if mu > 1e4 {
+                break;
+            }
+        }
+    }
+    let error = (ne.sil_sq / ne.sil_n.max(1) as f64).sqrt();
+    FitResult {
+        pose,
+        shape,
+        error,
+        view,
+    }
+}
+
+/// The shape block of the normal equations at a fixed pose (no shape prior): for the joint
+/// shape solve over keyframes, which sums these and adds the prior once.
+pub fn shape_normal(
+    model: &BodyModel,
+    shape: &[f64],
+    pose: &Pose,
+    cam: &Camera,
+    target: &FrameTarget,
+    s: &FitSettings,
+) -> (DMatrix<f64>, DVector<f64>, f64) {
+    let rest = model.rest_shape(shape);
+    let s = FitSettings {
+        w_shape_prior: 0.0,
+        ..s.clone()
+    };
+    let (ne, _) = linearise(model, &rest, shape, pose, cam, target, &s, true);
+    let m = model.shape_count();
+    (
+        ne.h.view((POSE_DOFS, POSE_DOFS), (m, m)).into_owned(),
+        ne.g.rows(POSE_DOFS, m).into_owned(),
+        ne.cost,
+    )
+}

@@ -1,0 +1,86 @@
+//! Automatic initialisation from the first matte: a scaled orthographic camera whose scale makes
+//! the mean body as tall as the matte, the root placed on the matte's centroid, and the facing
+//! direction chosen among candidates by silhouette XOR (ties go to facing the camera, since an
+//! orthographic silhouette cannot tell a body from its depth mirror).
+
+use super::fit::model_view;
+use super::global::xor;
+use super::mask::Mask;
+use crate::camera::Camera;
+use crate::model::{BodyModel, Pose, RestShape};
+
+/// The standing pose the search starts from: arms hanging, legs together.
+pub fn standing() -> Pose {
+    let mut p = Pose::default();
+    for (d, v) in [
+        ("l_shoulder.z", -0.6),
+        ("r_shoulder.z", 0.6),
+        ("l_hip.z", -0.06),
+        ("r_hip.z", 0.06),
+        ("l_elbow", 0.15),
+        ("r_elbow", 0.15),
+    ] {
+        p.0[Pose::dof(d).expect("known DOF")] = v;
+    }
+    p
+}
+
+/// Bounding rows and columns and the centroid of a matte (pixels), or None when it is empty.
+pub fn matte_extent(m: &Mask) -> Option<([f64; 4], [f64; 2])> {
+    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
+    for (i, _) in m.inside.iter().enumerate().filter(|(_, b)| **b) {
+        let (x, y) = (i % m.width, i / m.width);
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+        sx += x as f64 + 0.5;
+        sy += y as f64 + 0.5;
+        n += 1;
+    }
+    (n > 0).then(|| {
+        (
+            [x0 as f64, y0 as f64, x1 as f64 + 1.0, y1 as f64 + 1.0],
+            [sx / n as f64, sy / n as f64],
+        )
+    })
+}
+
+/// Camera and initial pose for a matte.
+pub fn initialise(model: &BodyModel, rest: &RestShape, matte: &Mask) -> Option<(Camera, Pose)> {
+    let (bb, centroid) = matte_extent(matte)?;
+    let base = standing();
+    let posed = model.pose(&base, &[]);
+    let (lo, hi) = posed
+        .vertices
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), v| (l.min(v[1]), h.max(v[1])));
+    let scale = (bb[3] - bb[1]) / (hi - lo) as f64;
+    let size = [matte.width as u32, matte.height as u32];
+    let principal = [matte.width as f64 / 2.0, matte.height as f64 / 2.0];
+    let cam = Camera::ScaledOrthographic {
+        scale,
+        principal,
+        image_size: size,
+    };
+    let (cx, cy) = (
+        posed.vertices.iter().map(|v| v[0] as f64).sum::<f64>() / posed.vertices.len() as f64,
+        posed.vertices.iter().map(|v| v[1] as f64).sum::<f64>() / posed.vertices.len() as f64,
+    );
+    let mut best: Option<(f64, Pose)> = None;
+    for k in 0..16 {
+        let yaw = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 8.0;
+        let mut p = base;
+        p.0[0] = (centroid[0] - principal[0]) / scale - cx;
+        p.0[1] = (principal[1] - centroid[1]) / scale - cy;
+        p.0[4] = yaw;
+        let x = xor(&model_view(model, rest, &p, &cam), matte) as f64;
+        // Facing the camera wins ties with its depth mirror (up to 2 % of the matte area).
+        let score = x - 0.02 * matte.area() as f64 * yaw.cos().max(0.0);
+        if best.as_ref().is_none_or(|b| score < b.0) {
+            best = Some((score, p));
+        }
+    }
+    best.map(|(_, p)| (cam, p))
+}

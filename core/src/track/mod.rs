@@ -1,0 +1,383 @@
+//! The body tracker (paper §4.2): feature trajectories for the whole clip, automatic
+//! initialisation from the matte, shape and pose solved together on keyframes, then the pose of
+//! every frame with the shape fixed — each frame by local Levenberg-Marquardt from the previous
+//! one and, for sub-chains that stay wrong, a particle search scored by silhouette XOR.
+
+pub mod fit;
+pub mod global;
+pub mod image;
+pub mod init;
+pub mod kinematics;
+pub mod klt;
+pub mod mask;
+
+use crate::camera::Camera;
+use crate::model::{BodyModel, Pose};
+use crate::render::{self, NO_TRIANGLE};
+use crate::trackfile::{FrameTrack, Track, ViewFit};
+use fit::{FitSettings, FrameTarget, ModelView, SurfaceObs};
+use image::Gray;
+use mask::Mask;
+use std::time::Instant;
+
+#[derive(Clone, Debug)]
+pub struct TrackOptions {
+    /// Frames the shape is solved on (about 20 in the paper).
+    pub keyframes: usize,
+    pub fit: FitSettings,
+    /// Particles per sub-chain search.
+    pub particles: usize,
+    /// Mean contour error (pixels) of a sub-chain above which it is searched globally.
+    pub chain_threshold: f64,
+    pub solve_shape: bool,
+}
+
+impl Default for TrackOptions {
+    fn default() -> Self {
+        TrackOptions {
+            keyframes: 20,
+            fit: FitSettings::default(),
+            particles: 40,
+            chain_threshold: 2.0,
+            solve_shape: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrackerError {
+    NoFrames,
+    SizeMismatch { index: usize },
+    EmptyMatte { index: usize },
+    Aborted,
+}
+
+impl std::fmt::Display for TrackerError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TrackerError::NoFrames => write!(f, "no frames to track"),
+            TrackerError::SizeMismatch { index } => {
+                write!(
+                    f,
+                    "frame {index}: image and matte sizes differ from the first frame"
+                )
+            }
+            TrackerError::EmptyMatte { index } => {
+                write!(f, "frame {index}: the matte is empty (no person to track)")
+            }
+            TrackerError::Aborted => write!(f, "tracking was aborted"),
+        }
+    }
+}
+
+impl std::error::Error for TrackerError {}
+
+/// Seconds spent per stage.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Timings {
+    pub features: f64,
+    pub keyframes: f64,
+    pub local: f64,
+    pub global: f64,
+}
+
+/// Progress callback: (stage, done, total) → keep going?
+pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) -> bool + Sync);
+
+struct Clip<'a> {
+    model: &'a BodyModel,
+    mattes: &'a [Mask],
+    contours: Vec<Vec<usize>>,
+    features: Vec<klt::FrameFeatures>,
+    cam: Camera,
+    opts: &'a TrackOptions,
+}
+
+struct FrameFit {
+    pose: Pose,
+    error: f64,
+    view: ModelView,
+}
+
+impl Clip<'_> {
+    /// Surface points under the features of frame t−1 that were tracked into frame t.
+    fn observations(&self, t: usize, prev: &ModelView) -> Vec<SurfaceObs> {
+        let w = prev.vis.width;
+        let before: std::collections::HashMap<u32, [f32; 2]> =
+            self.features[t - 1].iter().copied().collect();
+        self.features[t]
+            .iter()
+            .filter_map(|(id, q)| {
+                let p = before.get(id)?;
+                let (x, y) = (p[0].round() as usize, p[1].round() as usize);
+                if x >= w || y >= prev.vis.height {
+                    return None;
+                }
+                let i = y * w + x;
+                let tri = prev.vis.triangle[i];
+                (tri != NO_TRIANGLE).then(|| {
+                    let [b1, b2] = prev.vis.bary[i].map(|b| b as f64);
+                    SurfaceObs {
+                        triangle: tri,
+                        bary: [1.0 - b1 - b2, b1, b2],
+                        target: [q[0] as f64 + 0.5, q[1] as f64 + 0.5],
+                    }
+                })
+            })
+            .collect()
+    }
+
+    /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
+    fn fit_frame(
+        &self,
+        t: usize,
+        shape: &[f64],
+        start: &Pose,
+        prev: Option<(&Pose, &ModelView)>,
+        timings: &mut Timings,
+    ) -> FrameFit {
+        let obs = prev
+            .map(|(_, v)| self.observations(t, v))
+            .unwrap_or_default();
+        let target = FrameTarget {
+            matte: &self.mattes[t],
+            contour: &self.contours[t],
+            features: &obs,
+            previous: prev.map(|p| p.0),
+        };
+        let t0 = Instant::now();
+        let mut r = fit::fit(
+            self.model,
+            shape,
+            start,
+            &self.cam,
+            &target,
+            &self.opts.fit,
+            false,
+        );
+        timings.local += t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let errors = global::chain_errors(self.model, &r.view, &self.mattes[t]);
+        let rest = self.model.rest_shape(shape);
+        let mut pose = r.pose;
+        let mut improved = false;
+        let mut best_xor = global::xor(&r.view, &self.mattes[t]);
+        for (c, e) in errors.iter().enumerate() {
+            if *e > self.opts.chain_threshold {
+                let (p, x) = global::search_chain(
+                    self.model,
+                    &rest,
+                    &pose,
+                    &self.cam,
+                    &self.mattes[t],
+                    c,
+                    self.opts.particles,
+                    t as u64,
+                );
+                if x < best_xor {
+                    pose = p;
+                    best_xor = x;
+                    improved = true;
+                }
+            }
+        }
+        timings.global += t1.elapsed().as_secs_f64();
+        if improved {
+            let t2 = Instant::now();
+            r = fit::fit(
+                self.model,
+                shape,
+                &pose,
+                &self.cam,
+                &target,
+                &self.opts.fit,
+                false,
+            );
+            timings.local += t2.elapsed().as_secs_f64();
+        }
+        FrameFit {
+            pose: r.pose,
+            error: r.error,
+            view: r.view,
+        }
+    }
+
+    /// Track every frame in order from `first` (pose of frame 0).
+    fn pass(
+        &self,
+        shape: &[f64],
+        first: &Pose,
+        progress: Progress,
+        stage: &str,
+        timings: &mut Timings,
+    ) -> Result<Vec<FrameFit>, TrackerError> {
+        let n = self.mattes.len();
+        let mut out: Vec<FrameFit> = Vec::with_capacity(n);
+        for t in 0..n {
+            if !progress(stage, t, n) {
+                return Err(TrackerError::Aborted);
+            }
+            let start = match t {
+                0 => *first,
+                1 => out[0].pose,
+                _ => {
+                    // Constant-velocity prediction of the root translation.
+                    let (a, b) = (&out[t - 2].pose, &out[t - 1].pose);
+                    let mut p = *b;
+                    for d in 0..3 {
+                        p.0[d] += b.0[d] - a.0[d];
+                    }
+                    p
+                }
+            };
+            let prev = out.last().map(|f| (&f.pose, &f.view));
+            let f = self.fit_frame(t, shape, &start, prev, timings);
+            out.push(f);
+        }
+        progress(stage, n, n);
+        Ok(out)
+    }
+
+    /// Shape and pose together on keyframes (block coordinate descent: poses, then a
+    /// Gauss-Newton step on the shape over all keyframes, with the Mahalanobis prior).
+    fn solve_shape(
+        &self,
+        poses: &mut [Pose],
+        keys: &[usize],
+        progress: Progress,
+        timings: &mut Timings,
+    ) -> Result<Vec<f64>, TrackerError> {
+        let m = self.model.shape_count();
+        let mut shape = vec![0.0; m];
+        let s = &self.opts.fit;
+        for round in 0..3 {
+            if !progress("keyframes", round, 3) {
+                return Err(TrackerError::Aborted);
+            }
+            let t0 = Instant::now();
+            let mut h =
+                nalgebra::DMatrix::<f64>::identity(m, m) * (s.w_shape_prior * s.w_shape_prior);
+            let mut g = nalgebra::DVector::from_iterator(
+                m,
+                shape.iter().map(|l| l * s.w_shape_prior * s.w_shape_prior),
+            );
+            for &k in keys {
+                let target = FrameTarget {
+                    matte: &self.mattes[k],
+                    contour: &self.contours[k],
+                    features: &[],
+                    previous: None,
+                };
+                poses[k] =
+                    fit::fit(self.model, &shape, &poses[k], &self.cam, &target, s, false).pose;
+                let (hk, gk, _) =
+                    fit::shape_normal(self.model, &shape, &poses[k], &self.cam, &target, s);
+                h += hk;
+                g += gk;
+            }
+            for d in 0..m {
+                h[(d, d)] *= 1.0 + 1e-3;
+            }
+            if let Some(step) = h.cholesky().map(|c| c.solve(&(-g))) {
+                for (l, d) in shape.iter_mut().zip(step.iter()) {
+                    *l = (*l + d).clamp(-3.0, 3.0);
+                }
+            }
+            timings.keyframes += t0.elapsed().as_secs_f64();
+        }
+        progress("keyframes", 3, 3);
+        Ok(shape)
+    }
+}
+
+/// Keyframes spread evenly over the clip.
+pub fn keyframes(n: usize, count: usize) -> Vec<usize> {
+    let k = count.clamp(1, n.max(1));
+    let mut v: Vec<usize> = (0..k).map(|i| (i * (n - 1)) / (k - 1).max(1)).collect();
+    v.dedup();
+    v
+}
+
+/// Track a monocular clip: frames and their mattes (same size), numbered from `first_frame`.
+pub fn track(
+    model: &BodyModel,
+    frames: &[Gray],
+    mattes: &[Mask],
+    first_frame: i64,
+    frame_rate: f64,
+    opts: &TrackOptions,
+    progress: Progress,
+) -> Result<(Track, Timings), TrackerError> {
+    let n = frames.len();
+    if n == 0 || mattes.len() != n {
+        return Err(TrackerError::NoFrames);
+    }
+    let (w, h) = (frames[0].width, frames[0].height);
+    for (i, (f, m)) in frames.iter().zip(mattes).enumerate() {
+        if f.width != w || f.height != h || m.width != w || m.height != h {
+            return Err(TrackerError::SizeMismatch { index: i });
+        }
+        if m.area() == 0 {
+            return Err(TrackerError::EmptyMatte { index: i });
+        }
+    }
+    let mut timings = Timings::default();
+    if !progress("features", 0, 1) {
+        return Err(TrackerError::Aborted);
+    }
+    let t0 = Instant::now();
+    let features = klt::trajectories(frames, mattes);
+    timings.features = t0.elapsed().as_secs_f64();
+    let mean_rest = model.rest_shape(&[]);
+    let (cam, pose0) = init::initialise(model, &mean_rest, &mattes[0])
+        .ok_or(TrackerError::EmptyMatte { index: 0 })?;
+    let clip = Clip {
+        model,
+        mattes,
+        contours: mattes.iter().map(|m| m.contour()).collect(),
+        features,
+        cam,
+        opts,
+    };
+    let mean = vec![0.0; model.shape_count()];
+    let first = clip.pass(&mean, &pose0, progress, "initial pass", &mut timings)?;
+    let shape = if opts.solve_shape {
+        let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
+        let keys = keyframes(n, opts.keyframes);
+        clip.solve_shape(&mut poses, &keys, progress, &mut timings)?
+    } else {
+        mean
+    };
+    let fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
+    let mut track = Track::new(
+        model.hash(),
+        vec![clip.cam.clone()],
+        shape.clone(),
+        frame_rate,
+    );
+    track.first_frame = first_frame;
+    track.last_frame = first_frame + n as i64 - 1;
+    track.frames = fits
+        .iter()
+        .enumerate()
+        .map(|(t, f)| {
+            let iou = render::iou(
+                &f.view.vis.mask(),
+                &mattes[t]
+                    .inside
+                    .iter()
+                    .map(|&b| b as u8)
+                    .collect::<Vec<_>>(),
+            );
+            FrameTrack {
+                frame: first_frame + t as i64,
+                pose: f.pose,
+                views: vec![ViewFit {
+                    fit_error: f.error,
+                    confident: f.error < 3.0 && iou > 0.85,
+                }],
+            }
+        })
+        .collect();
+    Ok((track, timings))
+}

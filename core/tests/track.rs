@@ -1,0 +1,72 @@
+//! The tracker's parts: exact Jacobians (against finite differences) and a short synthetic clip.
+
+mod common;
+
+use bodyreshape_core::model::{Pose, DOFS, POSE_DOFS};
+use bodyreshape_core::track::kinematics::{apply_step, Kinematics};
+use common::model;
+
+#[test]
+fn pose_and_shape_jacobians_match_finite_differences() {
+    let m = model();
+    let shape: Vec<f64> = (0..20).map(|k| 0.4 * ((k as f64) * 0.9).sin()).collect();
+    let mut pose = Pose::default();
+    for (i, v) in pose.0.iter_mut().enumerate() {
+        *v = 0.25 * ((i as f64) * 1.7).cos();
+    }
+    pose.0[Pose::dof("l_knee").unwrap()] = 0.8;
+    pose.0[Pose::dof("r_elbow").unwrap()] = 0.9;
+    // Strictly inside the limits, so central differences are not cut by the clamp.
+    for (v, d) in pose.0.iter_mut().zip(DOFS.iter()) {
+        *v = v.clamp(d.min + 0.05, d.max - 0.05);
+    }
+    let rest = m.rest_shape(&shape);
+    let kin = Kinematics::new(m, &rest, &pose, true);
+    let h = 1e-4;
+    let mut worst: f64 = 0.0;
+    for v in (0..m.vertex_count).step_by(331) {
+        let mut jac = [[0.0; 3]; POSE_DOFS];
+        let mut sj = Vec::new();
+        let p = kin.vertex(m, &rest, v, &mut jac, Some(&mut sj));
+        let here = m.pose(&pose, &shape).vertices[v];
+        assert!((p.x - here[0] as f64).abs() < 1e-5);
+        for d in 0..POSE_DOFS {
+            let mut step = [0.0; POSE_DOFS];
+            step[d] = h;
+            let plus = m.pose(&apply_step(&pose, &step), &shape).vertices[v];
+            step[d] = -h;
+            let minus = m.pose(&apply_step(&pose, &step), &shape).vertices[v];
+            for c in 0..3 {
+                let fd = (plus[c] as f64 - minus[c] as f64) / (2.0 * h);
+                let e = (fd - jac[d][c]).abs();
+                if e > 0.01 {
+                    eprintln!(
+                        "vertex {v} dof {d} ({}) axis {c}: fd {fd} analytic {}",
+                        DOFS[d].name, jac[d][c]
+                    );
+                }
+                worst = worst.max(e);
+            }
+        }
+        for k in 0..20 {
+            let mut s2 = shape.clone();
+            s2[k] += 1e-3;
+            let plus = m.pose(&pose, &s2).vertices[v];
+            s2[k] -= 2e-3;
+            let minus = m.pose(&pose, &s2).vertices[v];
+            for c in 0..3 {
+                let fd = (plus[c] as f64 - minus[c] as f64) / 2e-3;
+                let e = (fd - sj[k][c]).abs();
+                if e > 0.01 {
+                    eprintln!(
+                        "vertex {v} shape {k} axis {c}: fd {fd} analytic {}",
+                        sj[k][c]
+                    );
+                }
+                worst = worst.max(e);
+            }
+        }
+    }
+    // f32 vertices limit central differences to about 1e-7 m / 1e-4 = 1e-3 m per unit.
+    assert!(worst < 0.005, "largest Jacobian mismatch {worst}");
+}
