@@ -28,7 +28,9 @@ pub struct FitSettings {
     pub stride: usize,
     pub w_silhouette: f64,
     pub w_feature: f64,
-    /// Residual per radian (or per pixel of root motion) of change from the previous frame.
+    /// Residual per radian (or per pixel of root motion) of departure from the predicted pose,
+    /// per square root of the number of silhouette residuals (so it keeps its weight relative
+    /// to the data whatever the image size).
     pub w_smooth: f64,
     pub w_shape_prior: f64,
     /// Correspondences farther than this (pixels) are ignored.
@@ -42,7 +44,7 @@ impl Default for FitSettings {
             stride: 2,
             w_silhouette: 1.0,
             w_feature: 0.5,
-            w_smooth: 4.0,
+            w_smooth: 1.0,
             w_shape_prior: 3.0,
             max_distance: 80.0,
         }
@@ -54,6 +56,7 @@ pub struct FrameTarget<'a> {
     pub matte: &'a Mask,
     pub contour: &'a [usize],
     pub features: &'a [SurfaceObs],
+    /// The pose predicted from the previous frames (smoothness anchor).
     pub previous: Option<&'a Pose>,
 }
 
@@ -293,9 +296,11 @@ fn linearise(
         Camera::Perspective { k, .. } => k[0][0] / 4.0,
     };
     if let Some(prev) = target.previous {
+        let data = (ne.sil_n.max(1) as f64).sqrt();
         for d in 0..POSE_DOFS {
-            let unit = if d < 3 { scale } else { 1.0 };
-            let wgt = s.w_smooth * unit * if d < 6 { 0.1 } else { 1.0 };
+            // Root translation in pixels, at a third of the angular weight.
+            let unit = if d < 3 { scale / 3.0 } else { 1.0 };
+            let wgt = s.w_smooth * data * unit;
             let mut j = vec![0.0; np];
             j[d] = wgt;
             let diff = pose.0[d] - prev.0[d];

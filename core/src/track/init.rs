@@ -47,8 +47,13 @@ pub fn matte_extent(m: &Mask) -> Option<([f64; 4], [f64; 2])> {
     })
 }
 
-/// Camera and initial pose for a matte.
-pub fn initialise(model: &BodyModel, rest: &RestShape, matte: &Mask) -> Option<(Camera, Pose)> {
+/// Facing the camera wins ties with its depth mirror: the bonus (in XOR pixels) of a pose.
+pub fn facing_bonus(pose: &Pose, matte: &Mask) -> f64 {
+    0.02 * matte.area() as f64 * pose.0[4].cos().max(0.0)
+}
+
+/// Camera and candidate initial poses for a matte, best first.
+pub fn initialise(model: &BodyModel, rest: &RestShape, matte: &Mask) -> Option<(Camera, Vec<Pose>)> {
     let (bb, centroid) = matte_extent(matte)?;
     let base = standing();
     let posed = model.pose(&base, &[]);
@@ -68,7 +73,7 @@ pub fn initialise(model: &BodyModel, rest: &RestShape, matte: &Mask) -> Option<(
         posed.vertices.iter().map(|v| v[0] as f64).sum::<f64>() / posed.vertices.len() as f64,
         posed.vertices.iter().map(|v| v[1] as f64).sum::<f64>() / posed.vertices.len() as f64,
     );
-    let mut best: Option<(f64, Pose)> = None;
+    let mut scored: Vec<(f64, Pose)> = Vec::new();
     for k in 0..16 {
         let yaw = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 8.0;
         let mut p = base;
@@ -76,11 +81,8 @@ pub fn initialise(model: &BodyModel, rest: &RestShape, matte: &Mask) -> Option<(
         p.0[1] = (principal[1] - centroid[1]) / scale - cy;
         p.0[4] = yaw;
         let x = xor(&model_view(model, rest, &p, &cam), matte) as f64;
-        // Facing the camera wins ties with its depth mirror (up to 2 % of the matte area).
-        let score = x - 0.02 * matte.area() as f64 * yaw.cos().max(0.0);
-        if best.as_ref().is_none_or(|b| score < b.0) {
-            best = Some((score, p));
-        }
+        scored.push((x - facing_bonus(&p, matte), p));
     }
-    best.map(|(_, p)| (cam, p))
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Some((cam, scored.into_iter().map(|s| s.1).collect()))
 }

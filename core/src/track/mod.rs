@@ -128,22 +128,22 @@ impl Clip<'_> {
     }
 
     /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
+    /// `prev`: the previous frame's model view, when there is one; `start` is then the pose
+    /// predicted for this frame and anchors the smoothness prior.
     fn fit_frame(
         &self,
         t: usize,
         shape: &[f64],
         start: &Pose,
-        prev: Option<(&Pose, &ModelView)>,
+        prev: Option<&ModelView>,
         timings: &mut Timings,
     ) -> FrameFit {
-        let obs = prev
-            .map(|(_, v)| self.observations(t, v))
-            .unwrap_or_default();
+        let obs = prev.map(|v| self.observations(t, v)).unwrap_or_default();
         let target = FrameTarget {
             matte: &self.mattes[t],
             contour: &self.contours[t],
             features: &obs,
-            previous: prev.map(|p| p.0),
+            previous: prev.map(|_| start),
         };
         let t0 = Instant::now();
         let mut r = fit::fit(
@@ -230,7 +230,7 @@ impl Clip<'_> {
                     p
                 }
             };
-            let prev = out.last().map(|f| (&f.pose, &f.view));
+            let prev = out.last().map(|f| &f.view);
             let f = self.fit_frame(t, shape, &start, prev, timings);
             out.push(f);
         }
@@ -290,6 +290,9 @@ impl Clip<'_> {
     }
 }
 
+/// Facing directions tried in full at the first frame.
+const INIT_CANDIDATES: usize = 4;
+
 /// Keyframes spread evenly over the clip.
 pub fn keyframes(n: usize, count: usize) -> Vec<usize> {
     let k = count.clamp(1, n.max(1));
@@ -329,7 +332,7 @@ pub fn track(
     let features = klt::trajectories(frames, mattes);
     timings.features = t0.elapsed().as_secs_f64();
     let mean_rest = model.rest_shape(&[]);
-    let (cam, pose0) = init::initialise(model, &mean_rest, &mattes[0])
+    let (cam, candidates) = init::initialise(model, &mean_rest, &mattes[0])
         .ok_or(TrackerError::EmptyMatte { index: 0 })?;
     let clip = Clip {
         model,
@@ -339,6 +342,19 @@ pub fn track(
         cam,
         opts,
     };
+    // The best few facing directions, each fitted locally and globally; the lowest XOR wins.
+    let mean_shape = vec![0.0; model.shape_count()];
+    let pose0 = candidates
+        .iter()
+        .take(INIT_CANDIDATES)
+        .map(|c| {
+            let f = clip.fit_frame(0, &mean_shape, c, None, &mut timings);
+            let score = global::xor(&f.view, &mattes[0]) as f64 - init::facing_bonus(&f.pose, &mattes[0]);
+            (score, f.pose)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|b| b.1)
+        .ok_or(TrackerError::EmptyMatte { index: 0 })?;
     let mean = vec![0.0; model.shape_count()];
     let first = clip.pass(&mean, &pose0, progress, "initial pass", &mut timings)?;
     let shape = if opts.solve_shape {
