@@ -1,1 +1,2 @@
 //! Body Reshape core
+pub mod warp;

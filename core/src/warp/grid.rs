@@ -1,0 +1,259 @@
+//! Grid mode: evaluate MLS at nodes every k pixels, bilinearly interpolate
+//! the displacement in between. Exact mode is the same code with k = 1
+//! (every pixel centre is a node and the interpolation weights are 0).
+//!
+//! With α = 1 the MLS field has a narrow bump around every constraint (w_i
+//! grows like 1/r², so f reaches the constraint's own displacement within a
+//! few px) that no coarse grid resolves. Where the grid misses a
+//! constraint's own displacement by more than [`REFINE_TOL`], the cells
+//! within [`refine_radius`] of it are evaluated exactly per pixel
+//! ("refined"); the measured deviation elsewhere decides k (see the
+//! `grid_deviation` test). Nodes are evaluated [`pad`] px beyond the window
+//! so that the refinement decision, like everything else, does not depend
+//! on the tiling.
+//!
+//! Nodes sit on the pixel centres (a·k + ½, b·k + ½) of a lattice anchored
+//! at pixel (0, 0), not at the render window, so any tiling of a frame sees
+//! the same nodes and renders the same pixels. `resample.wgsl`'s
+//! `node_displacement` mirrors [`NodeGrid::displacement`].
+
+use super::mls::MlsField;
+use super::Rect;
+use rayon::prelude::*;
+
+/// Node displacements covering a render window.
+#[derive(Clone, Debug)]
+pub struct NodeGrid {
+    /// Node spacing in pixels.
+    pub k: i32,
+    /// Lattice index of the first node column / row.
+    pub a0: i32,
+    /// See `a0`.
+    pub b0: i32,
+    /// Node columns.
+    pub nx: usize,
+    /// Node rows.
+    pub ny: usize,
+    /// Row-major displacements, `ny × nx`.
+    pub disp: Vec<[f32; 2]>,
+    /// Per cell (indexed like the node at its top-left corner): evaluate
+    /// exactly instead of interpolating. Empty when k = 1.
+    pub refine: Vec<bool>,
+}
+
+/// Cells closer than this to a badly interpolated constraint are refined (px).
+pub fn refine_radius(k: i32) -> f32 {
+    2.0 * k as f32
+}
+
+/// A constraint is badly interpolated when the grid misses its displacement
+/// by more than this (px).
+pub const REFINE_TOL: f32 = 0.05;
+
+/// Margin (px) by which the node lattice extends beyond the window.
+pub fn pad(k: i32) -> i32 {
+    if k > 1 {
+        3 * k
+    } else {
+        0
+    }
+}
+
+/// `a + (b − a)·t`, exact at t = 0 (shared with the shaders).
+#[inline(always)]
+pub fn lerp(a: f32, b: f32, t: f32) -> f32 {
+    a + (b - a) * t
+}
+
+/// Cell index and fraction of pixel index `x` on a lattice of spacing `k`.
+#[inline(always)]
+pub fn cell(x: i32, k: i32) -> (i32, f32) {
+    let a = x.div_euclid(k);
+    (a, (x - a * k) as f32 / k as f32)
+}
+
+/// Node lattice range `(a0, b0, nx, ny)` needed to render `window`.
+pub fn node_range(window: Rect, k: i32) -> (i32, i32, usize, usize) {
+    let m = pad(k);
+    let window = Rect::new(window.x0 - m, window.y0 - m, window.x1 + m, window.y1 + m);
+    let (a0, b0) = (window.x0.div_euclid(k), window.y0.div_euclid(k));
+    let (a1, b1) = (
+        (window.x1 - 1).div_euclid(k) + 1,
+        (window.y1 - 1).div_euclid(k) + 1,
+    );
+    (a0, b0, (a1 - a0 + 1) as usize, (b1 - b0 + 1) as usize)
+}
+
+/// Position of lattice node index `a` (a pixel centre).
+#[inline(always)]
+pub fn node_pos(a: i32, k: i32) -> f32 {
+    (a * k) as f32 + 0.5
+}
+
+impl NodeGrid {
+    /// Evaluate the field at every node needed for `window` (rows in parallel).
+    pub fn build(field: &MlsField, window: Rect, k: u32) -> Self {
+        let k = k as i32;
+        let (a0, b0, nx, ny) = node_range(window, k);
+        let xs: Vec<f32> = (0..nx as i32).map(|i| node_pos(a0 + i, k)).collect();
+        let mut disp = vec![[0f32; 2]; nx * ny];
+        disp.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+            field.displacement_row(&xs, node_pos(b0 + j as i32, k), row);
+        });
+        let mut g = Self {
+            k,
+            a0,
+            b0,
+            nx,
+            ny,
+            disp,
+            refine: Vec::new(),
+        };
+        if k > 1 {
+            let mut refine = vec![false; nx * ny];
+            for p in &field.points {
+                if g.misses(p) {
+                    mark_cells(
+                        &mut refine,
+                        (a0, b0, nx, ny),
+                        k,
+                        [p[0], p[1]],
+                        refine_radius(k),
+                    );
+                }
+            }
+            g.refine = refine;
+        }
+        g
+    }
+
+    /// The grid interpolated at constraint `p` (`[px, py, ux, uy]`) misses its
+    /// displacement by more than [`REFINE_TOL`]; false outside the lattice.
+    pub fn misses(&self, p: &[f32; 4]) -> bool {
+        let k = self.k as f32;
+        // Continuous cell coordinates of the point in pixel-index space.
+        let (sx, sy) = ((p[0] - 0.5) / k, (p[1] - 0.5) / k);
+        let (fa, fb) = (sx.floor(), sy.floor());
+        let (a, b) = (fa as i32, fb as i32);
+        if a < self.a0
+            || b < self.b0
+            || a + 1 >= self.a0 + self.nx as i32
+            || b + 1 >= self.b0 + self.ny as i32
+        {
+            return false;
+        }
+        let (tx, ty) = (sx - fa, sy - fb);
+        let col = |a| {
+            let (n0, n1) = (self.node(a, b), self.node(a, b + 1));
+            [lerp(n0[0], n1[0], ty), lerp(n0[1], n1[1], ty)]
+        };
+        let (c0, c1) = (col(a), col(a + 1));
+        let (ex, ey) = (lerp(c0[0], c1[0], tx) - p[2], lerp(c0[1], c1[1], tx) - p[3]);
+        ex * ex + ey * ey > REFINE_TOL * REFINE_TOL
+    }
+
+    #[inline(always)]
+    fn refined(&self, a: i32, b: i32) -> bool {
+        !self.refine.is_empty()
+            && self.refine[(b - self.b0) as usize * self.nx + (a - self.a0) as usize]
+    }
+
+    #[inline(always)]
+    fn node(&self, a: i32, b: i32) -> [f32; 2] {
+        self.disp[(b - self.b0) as usize * self.nx + (a - self.a0) as usize]
+    }
+
+    /// Displacement at pixel (x, y): exact in refined cells, else
+    /// interpolated along y, then along x.
+    pub fn displacement(&self, field: &MlsField, x: i32, y: i32) -> [f32; 2] {
+        let (b, ty) = cell(y, self.k);
+        let (a, tx) = cell(x, self.k);
+        if self.refined(a, b) {
+            return field.displacement([x as f32 + 0.5, y as f32 + 0.5]);
+        }
+        let col = |a| {
+            let (n0, n1) = (self.node(a, b), self.node(a, b + 1));
+            [lerp(n0[0], n1[0], ty), lerp(n0[1], n1[1], ty)]
+        };
+        let (c0, c1) = (col(a), col(a + 1));
+        [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)]
+    }
+
+    /// Displacements of pixels `x0..x1` of row `y` into `out`, identical to
+    /// [`Self::displacement`] per pixel: one lerp per interpolated pixel
+    /// (node columns are interpolated along y once per row into `cols`),
+    /// lane-vectorised MLS for refined runs.
+    pub fn row(
+        &self,
+        field: &MlsField,
+        y: i32,
+        x0: i32,
+        x1: i32,
+        cols: &mut Vec<[f32; 2]>,
+        out: &mut Vec<[f32; 2]>,
+    ) {
+        let (b, ty) = cell(y, self.k);
+        cols.clear();
+        cols.extend((0..self.nx as i32).map(|i| {
+            let (n0, n1) = (self.node(self.a0 + i, b), self.node(self.a0 + i, b + 1));
+            [lerp(n0[0], n1[0], ty), lerp(n0[1], n1[1], ty)]
+        }));
+        out.clear();
+        out.resize((x1 - x0) as usize, [0.0; 2]);
+        let mut xs: Vec<f32> = Vec::new();
+        let mut x = x0;
+        while x < x1 {
+            let (a, _) = cell(x, self.k);
+            let end = ((a + 1) * self.k).min(x1);
+            let span = &mut out[(x - x0) as usize..(end - x0) as usize];
+            if self.refined(a, b) {
+                xs.clear();
+                xs.extend((x..end).map(|xi| xi as f32 + 0.5));
+                field.displacement_row(&xs, y as f32 + 0.5, span);
+            } else {
+                let i = (a - self.a0) as usize;
+                let (c0, c1) = (cols[i], cols[i + 1]);
+                for (xi, o) in (x..end).zip(span.iter_mut()) {
+                    let tx = (xi - a * self.k) as f32 / self.k as f32;
+                    *o = [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)];
+                }
+            }
+            x = end;
+        }
+    }
+}
+
+/// Flag the cells of the lattice range `(a0, b0, nx, ny)` whose pixel
+/// centres come within `r` of point `p`.
+fn mark_cells(
+    flags: &mut [bool],
+    (a0, b0, nx, ny): (i32, i32, usize, usize),
+    k: i32,
+    p: [f32; 2],
+    r: f32,
+) {
+    let kf = k as f32;
+    // Cell a holds pixel centres [a·k + ½, a·k + k − ½].
+    let lo = |v: f32| ((v - r - kf + 0.5) / kf).floor() as i64;
+    let hi = |v: f32| ((v + r - 0.5) / kf).floor() as i64;
+    let (al, ah) = (
+        lo(p[0]).max(a0 as i64),
+        hi(p[0]).min(a0 as i64 + nx as i64 - 2),
+    );
+    let (bl, bh) = (
+        lo(p[1]).max(b0 as i64),
+        hi(p[1]).min(b0 as i64 + ny as i64 - 2),
+    );
+    for b in bl..=bh {
+        for a in al..=ah {
+            let gap = |v: f32, c: i64| {
+                let (c0, c1) = (c as f32 * kf + 0.5, c as f32 * kf + kf - 0.5);
+                (c0 - v).max(v - c1).max(0.0)
+            };
+            let (gx, gy) = (gap(p[0], a), gap(p[1], b));
+            if gx * gx + gy * gy <= r * r {
+                flags[(b - b0 as i64) as usize * nx + (a - a0 as i64) as usize] = true;
+            }
+        }
+    }
+}
