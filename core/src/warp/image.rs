@@ -13,7 +13,8 @@ use super::{Rect, WarpError};
 pub trait Sample: Copy + Default + Send + Sync + 'static {
     /// Component value as f32, unscaled.
     fn to_f32(self) -> f32;
-    /// Nearest representable value (rounded and clamped for integers; NaN maps to 0).
+    /// Nearest representable value (clamped and rounded half up for
+    /// integers; NaN maps to 0).
     fn from_f32(v: f32) -> Self;
 }
 
@@ -24,7 +25,8 @@ impl Sample for u8 {
     }
     #[inline(always)]
     fn from_f32(v: f32) -> Self {
-        v.round().clamp(0.0, 255.0) as u8
+        // Round half up (inputs are clamped ≥ 0); NaN → 0. No libm call.
+        (v.clamp(0.0, 255.0) + 0.5) as u8
     }
 }
 
@@ -35,7 +37,7 @@ impl Sample for u16 {
     }
     #[inline(always)]
     fn from_f32(v: f32) -> Self {
-        v.round().clamp(0.0, 65535.0) as u16
+        (v.clamp(0.0, 65535.0) + 0.5) as u16
     }
 }
 

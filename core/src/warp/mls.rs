@@ -13,8 +13,14 @@
 //! or Σ w conj(p̂) û / Σ w |p̂|² (similarity), and
 //!   f(v) − v = u* − (M − I) d*.
 //! This form is exactly zero when no constraint moves (no cancellation
-//! between f(v) and v) and keeps f32 accurate far from the origin. Both
-//! passes work in coordinates relative to v.
+//! between f(v) and v) and keeps f32 accurate far from the origin.
+//!
+//! One pass over the constraints accumulates weighted raw moments in
+//! coordinates relative to v (d_i = p_i − v); centred moments follow as
+//! Σ w p̂ p̂ᵀ = Σ w d dᵀ − (Σ w d) d*ᵀ and Σ w û p̂ᵀ = Σ w u dᵀ − (Σ w u) d*ᵀ.
+//! With α = 1, w|d|² = 1 per constraint, so these sums stay O(n) next to a
+//! constraint and the subtraction loses little; far from all constraints
+//! (distance R, spread s) the relative loss is ≈ ε·(R/s)², < 10⁻⁵ in a frame.
 //!
 //! `map.wgsl` is this file's GPU twin: `mls_displacement` there mirrors
 //! [`MlsField::displacement`] here step by step.
@@ -61,18 +67,30 @@ pub struct MlsField {
     pub points: Vec<[f32; 4]>,
 }
 
-/// Sums of the first pass (centroids).
-#[derive(Clone, Copy, Default)]
-struct Pass1 {
-    sw: f32,
-    sdx: f32,
-    sdy: f32,
-    sux: f32,
-    suy: f32,
+/// Raw moments relative to v: Σw, Σw d, Σw u, Σw d dᵀ (xx, xy, yy) and
+/// Σw u dᵀ (ux·dx, ux·dy, uy·dx, uy·dy).
+type Sums = [f32; 12];
+
+/// Add constraint `p` at offset (dx, dy) with weight w (the one loop body
+/// shared by the scalar and the lane evaluation).
+#[inline(always)]
+fn accumulate(a: &mut Sums, p: &[f32; 4], dx: f32, dy: f32, w: f32) {
+    let (wx, wy) = (w * dx, w * dy);
+    a[0] += w;
+    a[1] += wx;
+    a[2] += wy;
+    a[3] += w * p[2];
+    a[4] += w * p[3];
+    a[5] += wx * dx;
+    a[6] += wx * dy;
+    a[7] += wy * dy;
+    a[8] += wx * p[2];
+    a[9] += wy * p[2];
+    a[10] += wx * p[3];
+    a[11] += wy * p[3];
 }
 
-/// Sums of the second pass (centred moments), see module docs.
-#[derive(Clone, Copy, Default)]
+/// Centred moments (module docs).
 struct Pass2 {
     sxx: f32,
     sxy: f32,
@@ -82,6 +100,23 @@ struct Pass2 {
     dxy: f32,
     dyx: f32,
     dyy: f32,
+}
+
+/// Displacement from the raw moments.
+#[inline(always)]
+fn from_sums(variant: Mls, a: &Sums) -> [f32; 2] {
+    let ds = [a[1] / a[0], a[2] / a[0]];
+    let us = [a[3] / a[0], a[4] / a[0]];
+    let b = Pass2 {
+        sxx: a[5] - a[1] * ds[0],
+        sxy: a[6] - a[1] * ds[1],
+        syy: a[7] - a[2] * ds[1],
+        dxx: a[8] - a[3] * ds[0],
+        dxy: a[9] - a[3] * ds[1],
+        dyx: a[10] - a[4] * ds[0],
+        dyy: a[11] - a[4] * ds[1],
+    };
+    finish(variant, ds, us, &b)
 }
 
 #[inline(always)]
@@ -101,39 +136,16 @@ impl MlsField {
             FieldKind::Translation => return [self.points[0][2], self.points[0][3]],
             FieldKind::Mls(m) => m,
         };
-        // Pass 1: weights and centroids (relative to v).
-        let mut a = Pass1::default();
+        let mut a: Sums = [0.0; 12];
         for p in &self.points {
             let (dx, dy) = (p[0] - v[0], p[1] - v[1]);
             let d2 = dx * dx + dy * dy;
             if d2 < SNAP2 {
                 return [p[2], p[3]];
             }
-            let w = weight(d2, self.alpha);
-            a.sw += w;
-            a.sdx += w * dx;
-            a.sdy += w * dy;
-            a.sux += w * p[2];
-            a.suy += w * p[3];
+            accumulate(&mut a, p, dx, dy, weight(d2, self.alpha));
         }
-        let ds = [a.sdx / a.sw, a.sdy / a.sw];
-        let us = [a.sux / a.sw, a.suy / a.sw];
-        // Pass 2: centred moments.
-        let mut b = Pass2::default();
-        for p in &self.points {
-            let (dx, dy) = (p[0] - v[0], p[1] - v[1]);
-            let w = weight(dx * dx + dy * dy, self.alpha);
-            let (hx, hy) = (dx - ds[0], dy - ds[1]);
-            let (ex, ey) = (p[2] - us[0], p[3] - us[1]);
-            b.sxx += w * hx * hx;
-            b.sxy += w * hx * hy;
-            b.syy += w * hy * hy;
-            b.dxx += w * ex * hx;
-            b.dxy += w * ex * hy;
-            b.dyx += w * ey * hx;
-            b.dyy += w * ey * hy;
-        }
-        finish(variant, ds, us, &b)
+        from_sums(variant, &a)
     }
 }
 
@@ -211,65 +223,56 @@ impl MlsField {
             }
             let mut vx = [0f32; LANES];
             vx.copy_from_slice(xc);
-            self.lanes(variant, &vx, y, oc);
+            let r = if self.alpha == 1.0 {
+                self.lanes(variant, &vx, y, |d2| 1.0 / d2)
+            } else {
+                let a = self.alpha;
+                self.lanes(variant, &vx, y, |d2| d2.powf(-a))
+            };
+            for (l, o) in oc.iter_mut().enumerate() {
+                *o = r[l].unwrap_or_else(|| self.displacement([vx[l], y]));
+            }
         }
     }
 
-    #[inline(always)]
-    fn lanes(&self, variant: Mls, vx: &[f32; LANES], vy: f32, out: &mut [[f32; 2]]) {
-        let alpha = self.alpha;
+    /// One block of lanes; `None` for lanes that sit on a constraint. Sums
+    /// are kept as one array per moment so the lane loop vectorises.
+    // Not inlined: inlined into the chunk loop it stops vectorising (3× slower).
+    #[inline(never)]
+    fn lanes(
+        &self,
+        variant: Mls,
+        vx: &[f32; LANES],
+        vy: f32,
+        weight: impl Fn(f32) -> f32,
+    ) -> [Option<[f32; 2]>; LANES] {
         let mut snapped = [false; LANES];
-        let (mut sw, mut sdx, mut sdy, mut sux, mut suy) = (
-            [0f32; LANES],
-            [0f32; LANES],
-            [0f32; LANES],
-            [0f32; LANES],
-            [0f32; LANES],
-        );
+        let mut a = [[0f32; LANES]; 12];
         for p in &self.points {
             let dy = p[1] - vy;
             for l in 0..LANES {
                 let dx = p[0] - vx[l];
                 let d2 = dx * dx + dy * dy;
                 snapped[l] |= d2 < SNAP2;
-                let w = weight(d2, alpha);
-                sw[l] += w;
-                sdx[l] += w * dx;
-                sdy[l] += w * dy;
-                sux[l] += w * p[2];
-                suy[l] += w * p[3];
+                let w = weight(d2);
+                // Same operations as `accumulate`, lane l.
+                let (wx, wy) = (w * dx, w * dy);
+                a[0][l] += w;
+                a[1][l] += wx;
+                a[2][l] += wy;
+                a[3][l] += w * p[2];
+                a[4][l] += w * p[3];
+                a[5][l] += wx * dx;
+                a[6][l] += wx * dy;
+                a[7][l] += wy * dy;
+                a[8][l] += wx * p[2];
+                a[9][l] += wy * p[2];
+                a[10][l] += wx * p[3];
+                a[11][l] += wy * p[3];
             }
         }
-        let mut ds = [[0f32; 2]; LANES];
-        let mut us = [[0f32; 2]; LANES];
-        for l in 0..LANES {
-            ds[l] = [sdx[l] / sw[l], sdy[l] / sw[l]];
-            us[l] = [sux[l] / sw[l], suy[l] / sw[l]];
-        }
-        let mut b = [Pass2::default(); LANES];
-        for p in &self.points {
-            let dy = p[1] - vy;
-            for l in 0..LANES {
-                let dx = p[0] - vx[l];
-                let w = weight(dx * dx + dy * dy, alpha);
-                let (hx, hy) = (dx - ds[l][0], dy - ds[l][1]);
-                let (ex, ey) = (p[2] - us[l][0], p[3] - us[l][1]);
-                let s = &mut b[l];
-                s.sxx += w * hx * hx;
-                s.sxy += w * hx * hy;
-                s.syy += w * hy * hy;
-                s.dxx += w * ex * hx;
-                s.dxy += w * ex * hy;
-                s.dyx += w * ey * hx;
-                s.dyy += w * ey * hy;
-            }
-        }
-        for l in 0..LANES {
-            out[l] = if snapped[l] {
-                self.displacement([vx[l], vy])
-            } else {
-                finish(variant, ds[l], us[l], &b[l])
-            };
-        }
+        std::array::from_fn(|l| {
+            (!snapped[l]).then(|| from_sums(variant, &std::array::from_fn(|i| a[i][l])))
+        })
     }
 }

@@ -22,10 +22,22 @@ fn fetch<T: Sample, const C: usize>(src: &ImageView<T>, x: i32, y: i32) -> [f32;
     std::array::from_fn(|c| row[c].to_f32())
 }
 
+/// `x.floor()` for |x| < 2³¹ without a libm call (baseline x86-64 has no
+/// SSE4.1 `roundps`); identical results in that range.
+#[inline(always)]
+pub fn floor(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
 /// Bilinear sample at source index position (sx, sy).
 #[inline(always)]
 pub fn bilinear<T: Sample, const C: usize>(src: &ImageView<T>, sx: f32, sy: f32) -> [f32; C] {
-    let (fx, fy) = (sx.floor(), sy.floor());
+    let (fx, fy) = (floor(sx), floor(sy));
     let (tx, ty) = (sx - fx, sy - fy);
     let (ix, iy) = (fx as i32, fy as i32);
     let b = src.bounds();
@@ -61,7 +73,7 @@ pub fn cubic_weights(t: f32) -> [f32; 4] {
 /// Bicubic (Catmull-Rom) sample at source index position (sx, sy).
 #[inline(always)]
 pub fn bicubic<T: Sample, const C: usize>(src: &ImageView<T>, sx: f32, sy: f32) -> [f32; C] {
-    let (fx, fy) = (sx.floor(), sy.floor());
+    let (fx, fy) = (floor(sx), floor(sy));
     let (wx, wy) = (cubic_weights(sx - fx), cubic_weights(sy - fy));
     let (ix, iy) = (fx as i32, fy as i32);
     let mut acc = [0f32; C];

@@ -80,12 +80,11 @@ fn mls_displacement(v: vec2<f32>) -> vec2<f32> {
     if (P.kind == 3u) {
         return points[0].zw;
     }
-    // Pass 1: weights and centroids (relative to v).
-    var sw = 0.0;
-    var sdx = 0.0;
-    var sdy = 0.0;
-    var sux = 0.0;
-    var suy = 0.0;
+    // Raw moments relative to v (mls.rs `accumulate`).
+    var a: array<f32, 12>;
+    for (var j = 0; j < 12; j++) {
+        a[j] = 0.0;
+    }
     for (var i = 0u; i < P.count; i++) {
         let p = points[i];
         let dx = p.x - v.x;
@@ -95,33 +94,33 @@ fn mls_displacement(v: vec2<f32>) -> vec2<f32> {
             return p.zw;
         }
         let w = weight(d2);
-        sw += w;
-        sdx += w * dx;
-        sdy += w * dy;
-        sux += w * p.z;
-        suy += w * p.w;
+        let wx = w * dx;
+        let wy = w * dy;
+        a[0] += w;
+        a[1] += wx;
+        a[2] += wy;
+        a[3] += w * p.z;
+        a[4] += w * p.w;
+        a[5] += wx * dx;
+        a[6] += wx * dy;
+        a[7] += wy * dy;
+        a[8] += wx * p.z;
+        a[9] += wy * p.z;
+        a[10] += wx * p.w;
+        a[11] += wy * p.w;
     }
-    let ds = vec2<f32>(sdx / sw, sdy / sw);
-    let us = vec2<f32>(sux / sw, suy / sw);
-    // Pass 2: centred moments.
-    var b = Pass2(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for (var i = 0u; i < P.count; i++) {
-        let p = points[i];
-        let dx = p.x - v.x;
-        let dy = p.y - v.y;
-        let w = weight(dx * dx + dy * dy);
-        let hx = dx - ds.x;
-        let hy = dy - ds.y;
-        let ex = p.z - us.x;
-        let ey = p.w - us.y;
-        b.sxx += w * hx * hx;
-        b.sxy += w * hx * hy;
-        b.syy += w * hy * hy;
-        b.dxx += w * ex * hx;
-        b.dxy += w * ex * hy;
-        b.dyx += w * ey * hx;
-        b.dyy += w * ey * hy;
-    }
+    // Centred moments (mls.rs `from_sums`).
+    let ds = vec2<f32>(a[1] / a[0], a[2] / a[0]);
+    let us = vec2<f32>(a[3] / a[0], a[4] / a[0]);
+    let b = Pass2(
+        a[5] - a[1] * ds.x,
+        a[6] - a[1] * ds.y,
+        a[7] - a[2] * ds.y,
+        a[8] - a[3] * ds.x,
+        a[9] - a[3] * ds.y,
+        a[10] - a[4] * ds.x,
+        a[11] - a[4] * ds.y,
+    );
     return finish(P.kind, ds, us, b);
 }
 
