@@ -75,7 +75,7 @@ fn grid_error(field: &MlsField, r: Rect, k: u32) -> f64 {
     for y in (r.y0 + 1..r.y1).step_by(2) {
         for x in (r.x0 + 1..r.x1).step_by(2) {
             let e = field.displacement([x as f32 + 0.5, y as f32 + 0.5]);
-            let d = g.displacement(field, x, y);
+            let d = g.displacement(x, y);
             worst = worst.max(((e[0] - d[0]).powi(2) + (e[1] - d[1]).powi(2)).sqrt());
         }
     }

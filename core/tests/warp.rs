@@ -60,6 +60,19 @@ fn small_scene() -> Scene {
     body_scene(256, 192, 60, 0.12, 7)
 }
 
+#[test]
+fn small_scene_exercises_refined_cells() {
+    // Image and GPU tests on this scene cover both grid paths.
+    let sc = small_scene();
+    let f = prepare(&WarpParams::default(), &sc.constraints).unwrap();
+    let g = NodeGrid::build(&f, sc.frame, DEFAULT_GRID_K);
+    let refined = g.refine.iter().filter(|&&r| r).count();
+    assert!(
+        refined > 10 && refined < g.refine.len() / 2,
+        "{refined} refined cells"
+    );
+}
+
 fn full_scene(protected: bool) -> (Scene, Constraints) {
     let s = body_scene(1920, 1080, 150, 0.1, 1);
     let c = if protected {
@@ -217,7 +230,7 @@ fn grid_deviation(field: &MlsField, frame: Rect, k: u32) -> f32 {
     for y in (frame.y0 + 1..frame.y1).step_by(3) {
         for x in (frame.x0 + 1..frame.x1).step_by(3) {
             let e = field.displacement([x as f32 + 0.5, y as f32 + 0.5]);
-            worst = worst.max(dist(e, g.displacement(field, x, y)));
+            worst = worst.max(dist(e, g.displacement(x, y)));
         }
     }
     worst

@@ -6,9 +6,10 @@
 //! grows like 1/r², so f reaches the constraint's own displacement within a
 //! few px) that no coarse grid resolves. Where the grid misses a
 //! constraint's own displacement by more than [`REFINE_TOL`], the cells
-//! within [`refine_radius`] of it are evaluated exactly per pixel
-//! ("refined"); the measured deviation elsewhere decides k (see the
-//! `grid_deviation` test). Nodes are evaluated [`pad`] px beyond the window
+//! within [`refine_radius`] of it are "refined": interpolated from a fine
+//! lattice of spacing [`fine_spacing`] (k/4, or 1 = exact per pixel) whose
+//! nodes are evaluated only where a refined cell needs them. The measured
+//! deviation decides k (see the `grid_deviation` test). Nodes are evaluated [`pad`] px beyond the window
 //! so that the refinement decision, like everything else, does not depend
 //! on the tiling.
 //!
@@ -36,9 +37,24 @@ pub struct NodeGrid {
     pub ny: usize,
     /// Row-major displacements, `ny × nx`.
     pub disp: Vec<[f32; 2]>,
-    /// Per cell (indexed like the node at its top-left corner): evaluate
-    /// exactly instead of interpolating. Empty when k = 1.
+    /// Per cell (indexed like the node at its top-left corner): interpolate
+    /// the fine lattice instead. Empty when k = 1.
     pub refine: Vec<bool>,
+    /// Fine lattice spacing (px), divides k.
+    pub kf: i32,
+    /// Fine lattice, `((ny − 1)·k/kf + 1) × ((nx − 1)·k/kf + 1)`, starting at
+    /// fine index (a0·k/kf, b0·k/kf); only nodes of refined cells are set.
+    /// Empty when no cell is refined.
+    pub fine: Vec<[f32; 2]>,
+}
+
+/// Fine lattice spacing for coarse spacing k: k/4 when that divides k, else 1.
+pub fn fine_spacing(k: i32) -> i32 {
+    if k % 4 == 0 {
+        k / 4
+    } else {
+        1
+    }
 }
 
 /// Cells closer than this to a badly interpolated constraint are refined (px).
@@ -108,6 +124,8 @@ impl NodeGrid {
             ny,
             disp,
             refine: Vec::new(),
+            kf: fine_spacing(k),
+            fine: Vec::new(),
         };
         if k > 1 {
             let mut refine = vec![false; nx * ny];
@@ -123,8 +141,79 @@ impl NodeGrid {
                 }
             }
             g.refine = refine;
+            if g.refine.iter().any(|&r| r) {
+                g.fill_fine(field);
+            }
         }
         g
+    }
+
+    /// Fine lattice size `(m = k/kf, columns, rows)`.
+    pub fn fine_dims(&self) -> (i32, usize, usize) {
+        let m = self.k / self.kf;
+        let f = |n: usize| (n - 1) * m as usize + 1;
+        (m, f(self.nx), f(self.ny))
+    }
+
+    /// Fine node (i, j) (relative indices) borders a refined cell.
+    pub fn fine_needed(&self, i: i32, j: i32) -> bool {
+        let (m, _, _) = self.fine_dims();
+        let (cx, cy) = (self.nx as i32 - 1, self.ny as i32 - 1);
+        let cells = |i: i32, n: i32| {
+            let c = i / m;
+            let prev = if i % m == 0 && c > 0 { c - 1 } else { -1 };
+            [c, prev].map(move |c| (c >= 0 && c < n).then_some(c))
+        };
+        cells(j, cy).into_iter().flatten().any(|b| {
+            cells(i, cx)
+                .into_iter()
+                .flatten()
+                .any(|a| self.refine[b as usize * self.nx + a as usize])
+        })
+    }
+
+    /// Evaluate the fine nodes that refined cells need (rows in parallel).
+    fn fill_fine(&mut self, field: &MlsField) {
+        let (m, fnx, fny) = self.fine_dims();
+        let (fa0, fb0) = (self.a0 * m, self.b0 * m);
+        let mut fine = vec![[0f32; 2]; fnx * fny];
+        let this = &*self;
+        fine.par_chunks_mut(fnx).enumerate().for_each(|(j, row)| {
+            let idx: Vec<usize> = (0..fnx)
+                .filter(|&i| this.fine_needed(i as i32, j as i32))
+                .collect();
+            if idx.is_empty() {
+                return;
+            }
+            let xs: Vec<f32> = idx
+                .iter()
+                .map(|&i| node_pos(fa0 + i as i32, this.kf))
+                .collect();
+            let mut vals = vec![[0f32; 2]; idx.len()];
+            field.displacement_row(&xs, node_pos(fb0 + j as i32, this.kf), &mut vals);
+            for (i, v) in idx.into_iter().zip(vals) {
+                row[i] = v;
+            }
+        });
+        self.fine = fine;
+    }
+
+    /// Fine-lattice interpolation at pixel (x, y) of a refined cell.
+    #[inline(always)]
+    fn fine_at(&self, x: i32, y: i32) -> [f32; 2] {
+        let (m, fnx, _) = self.fine_dims();
+        let (i, tx) = cell(x, self.kf);
+        let (j, ty) = cell(y, self.kf);
+        let o = (j - self.b0 * m) as usize * fnx + (i - self.a0 * m) as usize;
+        let (n00, n10, n01, n11) = (
+            self.fine[o],
+            self.fine[o + 1],
+            self.fine[o + fnx],
+            self.fine[o + fnx + 1],
+        );
+        let c0 = [lerp(n00[0], n01[0], ty), lerp(n00[1], n01[1], ty)];
+        let c1 = [lerp(n10[0], n11[0], ty), lerp(n10[1], n11[1], ty)];
+        [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)]
     }
 
     /// The grid interpolated at constraint `p` (`[px, py, ux, uy]`) misses its
@@ -163,13 +252,13 @@ impl NodeGrid {
         self.disp[(b - self.b0) as usize * self.nx + (a - self.a0) as usize]
     }
 
-    /// Displacement at pixel (x, y): exact in refined cells, else
-    /// interpolated along y, then along x.
-    pub fn displacement(&self, field: &MlsField, x: i32, y: i32) -> [f32; 2] {
+    /// Displacement at pixel (x, y): interpolated along y, then along x,
+    /// from the fine lattice in refined cells, else from the nodes.
+    pub fn displacement(&self, x: i32, y: i32) -> [f32; 2] {
         let (b, ty) = cell(y, self.k);
         let (a, tx) = cell(x, self.k);
         if self.refined(a, b) {
-            return field.displacement([x as f32 + 0.5, y as f32 + 0.5]);
+            return self.fine_at(x, y);
         }
         let col = |a| {
             let (n0, n1) = (self.node(a, b), self.node(a, b + 1));
@@ -180,18 +269,9 @@ impl NodeGrid {
     }
 
     /// Displacements of pixels `x0..x1` of row `y` into `out`, identical to
-    /// [`Self::displacement`] per pixel: one lerp per interpolated pixel
-    /// (node columns are interpolated along y once per row into `cols`),
-    /// lane-vectorised MLS for refined runs.
-    pub fn row(
-        &self,
-        field: &MlsField,
-        y: i32,
-        x0: i32,
-        x1: i32,
-        cols: &mut Vec<[f32; 2]>,
-        out: &mut Vec<[f32; 2]>,
-    ) {
+    /// [`Self::displacement`] per pixel; node columns are interpolated along
+    /// y once per row into `cols`, so a coarse pixel costs one lerp.
+    pub fn row(&self, y: i32, x0: i32, x1: i32, cols: &mut Vec<[f32; 2]>, out: &mut Vec<[f32; 2]>) {
         let (b, ty) = cell(y, self.k);
         cols.clear();
         cols.extend((0..self.nx as i32).map(|i| {
@@ -200,16 +280,15 @@ impl NodeGrid {
         }));
         out.clear();
         out.resize((x1 - x0) as usize, [0.0; 2]);
-        let mut xs: Vec<f32> = Vec::new();
         let mut x = x0;
         while x < x1 {
             let (a, _) = cell(x, self.k);
             let end = ((a + 1) * self.k).min(x1);
             let span = &mut out[(x - x0) as usize..(end - x0) as usize];
             if self.refined(a, b) {
-                xs.clear();
-                xs.extend((x..end).map(|xi| xi as f32 + 0.5));
-                field.displacement_row(&xs, y as f32 + 0.5, span);
+                for (xi, o) in (x..end).zip(span.iter_mut()) {
+                    *o = self.fine_at(xi, y);
+                }
             } else {
                 let i = (a - self.a0) as usize;
                 let (c0, c1) = (cols[i], cols[i + 1]);

@@ -373,16 +373,15 @@ pub fn warp_cpu<T: Sample>(
     check_views(src.layout(), dst.layout(), window)?;
     let grid = NodeGrid::build(&field, window, params.grid_k());
     match src.components() {
-        1 => render::<T, 1>(params.filter, &field, &grid, src, dst, window),
-        3 => render::<T, 3>(params.filter, &field, &grid, src, dst, window),
-        _ => render::<T, 4>(params.filter, &field, &grid, src, dst, window),
+        1 => render::<T, 1>(params.filter, &grid, src, dst, window),
+        3 => render::<T, 3>(params.filter, &grid, src, dst, window),
+        _ => render::<T, 4>(params.filter, &grid, src, dst, window),
     }
     Ok(())
 }
 
 fn render<T: Sample, const C: usize>(
     filter: Filter,
-    field: &MlsField,
     grid: &NodeGrid,
     src: &ImageView<T>,
     dst: &mut ImageViewMut<T>,
@@ -391,7 +390,7 @@ fn render<T: Sample, const C: usize>(
     dst.rows_mut(window).into_par_iter().for_each_init(
         || (Vec::new(), Vec::new()),
         |(cols, disp), (y, row)| {
-            grid.row(field, y, window.x0, window.x1, cols, disp);
+            grid.row(y, window.x0, window.x1, cols, disp);
             resample::render_row::<T, C>(src, filter, disp, y, window, row);
         },
     );

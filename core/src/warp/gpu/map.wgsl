@@ -13,6 +13,10 @@ struct MapParams {
     b0: i32,
     nx: u32,     // node columns / rows
     ny: u32,
+    kf: i32,     // fine lattice spacing (divides k)
+    fnx: u32,    // fine lattice columns / rows
+    fny: u32,
+    pad0: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: MapParams;
@@ -20,6 +24,8 @@ struct MapParams {
 @group(0) @binding(2) var<storage, read_write> nodes: array<vec2<f32>>;
 // Per cell (indexed like its top-left node): evaluate exactly. Cleared per frame.
 @group(0) @binding(3) var<storage, read_write> flags: array<atomic<u32>>;
+// Fine lattice over the node range; only nodes of refined cells are written.
+@group(0) @binding(4) var<storage, read_write> fine: array<vec2<f32>>;
 
 const SNAP2: f32 = 1e-20;
 const REFINE_TOL: f32 = 0.05;
@@ -124,8 +130,8 @@ fn mls_displacement(v: vec2<f32>) -> vec2<f32> {
     return finish(P.kind, ds, us, b);
 }
 
-fn node_pos(a: i32) -> f32 {
-    return f32(a * P.k) + 0.5;
+fn node_pos(a: i32, k: i32) -> f32 {
+    return f32(a * k) + 0.5;
 }
 
 fn lerp2(a: vec2<f32>, b: vec2<f32>, t: f32) -> vec2<f32> {
@@ -141,7 +147,7 @@ fn map_main(@builtin(global_invocation_id) id: vec3<u32>) {
     if (id.x >= P.nx || id.y >= P.ny) {
         return;
     }
-    let v = vec2<f32>(node_pos(P.a0 + i32(id.x)), node_pos(P.b0 + i32(id.y)));
+    let v = vec2<f32>(node_pos(P.a0 + i32(id.x), P.k), node_pos(P.b0 + i32(id.y), P.k));
     nodes[id.y * P.nx + id.x] = mls_displacement(v);
 }
 
@@ -196,4 +202,51 @@ fn mark_main(@builtin(global_invocation_id) id: vec3<u32>) {
             }
         }
     }
+}
+
+fn refined_rel(a: i32, b: i32) -> bool {
+    return atomicLoad(&flags[u32(b) * P.nx + u32(a)]) != 0u;
+}
+
+// Fine node (i, j) (relative indices) borders a refined cell (grid.rs
+// `fine_needed`).
+fn fine_needed(i: i32, j: i32) -> bool {
+    let m = P.k / P.kf;
+    let cx = i32(P.nx) - 1;
+    let cy = i32(P.ny) - 1;
+    let a = i / m;
+    let b = j / m;
+    var ax = array<i32, 2>(a, -1);
+    var by = array<i32, 2>(b, -1);
+    if (i % m == 0 && a > 0) {
+        ax[1] = a - 1;
+    }
+    if (j % m == 0 && b > 0) {
+        by[1] = b - 1;
+    }
+    for (var q = 0; q < 2; q++) {
+        for (var r = 0; r < 2; r++) {
+            let cb = by[q];
+            let ca = ax[r];
+            if (cb >= 0 && cb < cy && ca >= 0 && ca < cx && refined_rel(ca, cb)) {
+                return true;
+            }
+        }
+    }
+    return false;
+}
+
+@compute @workgroup_size(8, 8)
+fn fine_main(@builtin(global_invocation_id) id: vec3<u32>) {
+    if (id.x >= P.fnx || id.y >= P.fny) {
+        return;
+    }
+    let i = i32(id.x);
+    let j = i32(id.y);
+    if (!fine_needed(i, j)) {
+        return;
+    }
+    let m = P.k / P.kf;
+    let v = vec2<f32>(node_pos(P.a0 * m + i, P.kf), node_pos(P.b0 * m + j, P.kf));
+    fine[id.y * P.fnx + id.x] = mls_displacement(v);
 }

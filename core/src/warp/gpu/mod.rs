@@ -1,7 +1,8 @@
-//! GPU backend: three wgpu compute dispatches from one WGSL module
+//! GPU backend: four wgpu compute dispatches from one WGSL module
 //! (`map.wgsl` + `resample.wgsl`): `map_main` (MLS at the grid nodes, twin of
 //! `mls.rs`/`grid.rs`), `mark_main` (refinement flags, twin of
-//! `NodeGrid::build`) and `resample_main` (per-pixel displacement and
+//! `NodeGrid::build`), `fine_main` (fine lattice of refined cells, twin of
+//! `NodeGrid::fill_fine`) and `resample_main` (per-pixel displacement and
 //! filtering, twin of `grid.rs`/`resample.rs`).
 //!
 //! Pixels travel as packed f32 (integer formats are converted on the CPU
@@ -9,7 +10,7 @@
 //! round identically). Device, pipelines and buffers live in [`GpuWarper`]
 //! and are reused across frames; buffers only grow.
 
-use super::grid::node_range;
+use super::grid::{fine_spacing, node_range};
 use super::image::{ImageView, ImageViewMut, Sample};
 use super::{check_views, prepare, Constraints, Filter, Rect, WarpError, WarpParams};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -30,11 +31,13 @@ struct Buffers {
     points: Grown,
     nodes: Grown,
     flags: Grown,
+    fine: Grown,
     src: Grown,
     dst: Grown,
     readback: Grown,
     map_bind: wgpu::BindGroup,
     mark_bind: wgpu::BindGroup,
+    fine_bind: wgpu::BindGroup,
     res_bind: [wgpu::BindGroup; 2],
 }
 
@@ -47,6 +50,7 @@ pub struct GpuWarper {
     lost: Arc<AtomicBool>,
     map_pipe: wgpu::ComputePipeline,
     mark_pipe: wgpu::ComputePipeline,
+    fine_pipe: wgpu::ComputePipeline,
     res_pipe: wgpu::ComputePipeline,
     map_uniform: wgpu::Buffer,
     res_uniform: wgpu::Buffer,
@@ -98,8 +102,8 @@ impl GpuWarper {
                 cache: None,
             })
         };
-        let (map_pipe, mark_pipe, res_pipe) =
-            (pipe("map_main"), pipe("mark_main"), pipe("resample_main"));
+        let (map_pipe, mark_pipe) = (pipe("map_main"), pipe("mark_main"));
+        let (fine_pipe, res_pipe) = (pipe("fine_main"), pipe("resample_main"));
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(gpu_err(e));
         }
@@ -111,7 +115,7 @@ impl GpuWarper {
                 mapped_at_creation: false,
             })
         };
-        let map_uniform = uniform(32, "map params");
+        let map_uniform = uniform(48, "map params");
         let res_uniform = uniform(48, "resample params");
         let info = adapter.get_info();
         Ok(Self {
@@ -122,6 +126,7 @@ impl GpuWarper {
             lost,
             map_pipe,
             mark_pipe,
+            fine_pipe,
             res_pipe,
             map_uniform,
             res_uniform,
@@ -139,36 +144,42 @@ impl GpuWarper {
         self.device.destroy();
     }
 
-    /// Make sure every buffer holds at least the given bytes; rebuild the
-    /// bind groups only if one had to grow.
-    fn ensure(&mut self, points: u64, nodes: u64, src: u64, dst: u64) -> Result<(), WarpError> {
-        if [points, nodes, src, dst]
-            .iter()
-            .any(|&b| b > self.max_binding)
-        {
+    /// Make sure every buffer holds at least the given bytes (`[points,
+    /// nodes, fine, source, destination]`); rebuild the bind groups only if
+    /// one had to grow.
+    fn ensure(&mut self, need: [u64; 5]) -> Result<(), WarpError> {
+        if need.iter().any(|&b| b > self.max_binding) {
             return Err(WarpError::Gpu(
                 "frame exceeds the adapter's storage buffer limit".into(),
             ));
         }
-        let fits = |g: &Grown, need: u64| g.cap >= need;
+        // Flags: one u32 per node, half the bytes of the vec2 nodes.
+        let [points, nodes, fine, src, dst] = need;
+        let flags = nodes / 2;
         if let Some(b) = &self.bufs {
-            if fits(&b.points, points)
-                && fits(&b.nodes, nodes)
-                && fits(&b.flags, nodes / 2)
-                && fits(&b.src, src)
-                && fits(&b.dst, dst)
+            let caps = [
+                b.points.cap,
+                b.nodes.cap,
+                b.fine.cap,
+                b.src.cap,
+                b.dst.cap,
+                b.flags.cap,
+            ];
+            if caps
+                .iter()
+                .zip([points, nodes, fine, src, dst, flags])
+                .all(|(c, n)| *c >= n)
             {
                 return Ok(());
             }
         }
         let old = self.bufs.take();
         let dev = &self.device;
+        let max = self.max_binding.max(256);
         let grow = |old: Option<Grown>, need: u64, usage, label| match old {
             Some(g) if g.cap >= need => g,
             _ => {
-                let cap = need
-                    .next_power_of_two()
-                    .clamp(256, self.max_binding.max(256));
+                let cap = need.next_power_of_two().clamp(256, max);
                 let buf = dev.create_buffer(&wgpu::BufferDescriptor {
                     label: Some(label),
                     size: cap,
@@ -179,31 +190,33 @@ impl GpuWarper {
             }
         };
         use wgpu::BufferUsages as U;
-        let (op, on, of, os, od, or) = match old {
-            Some(b) => (
+        let mut o: [Option<Grown>; 7] = Default::default();
+        if let Some(b) = old {
+            o = [
                 Some(b.points),
                 Some(b.nodes),
                 Some(b.flags),
+                Some(b.fine),
                 Some(b.src),
                 Some(b.dst),
                 Some(b.readback),
-            ),
-            None => (None, None, None, None, None, None),
-        };
+            ];
+        }
+        let [op, on, of, ofi, os, od, or] = o;
         let points = grow(op, points, U::STORAGE | U::COPY_DST, "points");
-        let flags = grow(of, nodes / 2, U::STORAGE | U::COPY_DST, "refine flags");
         let nodes = grow(on, nodes, U::STORAGE, "nodes");
+        let flags = grow(of, flags, U::STORAGE | U::COPY_DST, "refine flags");
+        let fine = grow(ofi, fine, U::STORAGE, "fine lattice");
         let src = grow(os, src, U::STORAGE | U::COPY_DST, "source");
-        let dst_need = dst;
+        let readback = grow(or, dst, U::MAP_READ | U::COPY_DST, "readback");
         let dst = grow(od, dst, U::STORAGE | U::COPY_SRC, "destination");
-        let readback = grow(or, dst_need, U::MAP_READ | U::COPY_DST, "readback");
-        // Auto layouts: one bind group per pipeline and group.
-        let bind = |pipe: &wgpu::ComputePipeline, group, bufs: &[&wgpu::Buffer]| {
+        // Auto layouts hold only the bindings an entry point uses: one bind
+        // group per pipeline and group, with exactly those bindings.
+        let bind = |pipe: &wgpu::ComputePipeline, group, bufs: &[(u32, &wgpu::Buffer)]| {
             let entries: Vec<_> = bufs
                 .iter()
-                .enumerate()
                 .map(|(i, b)| wgpu::BindGroupEntry {
-                    binding: i as u32,
+                    binding: *i,
                     resource: b.as_entire_binding(),
                 })
                 .collect();
@@ -213,22 +226,35 @@ impl GpuWarper {
                 entries: &entries,
             })
         };
-        let group0 = [&self.map_uniform, &points.buf, &nodes.buf, &flags.buf];
-        let map_bind = bind(&self.map_pipe, 0, &group0[..3]);
-        let mark_bind = bind(&self.mark_pipe, 0, &group0);
+        let (u, p, n, f, fi) = (
+            &self.map_uniform,
+            &points.buf,
+            &nodes.buf,
+            &flags.buf,
+            &fine.buf,
+        );
+        let map_bind = bind(&self.map_pipe, 0, &[(0, u), (1, p), (2, n)]);
+        let mark_bind = bind(&self.mark_pipe, 0, &[(0, u), (1, p), (2, n), (3, f)]);
+        let fine_bind = bind(&self.fine_pipe, 0, &[(0, u), (1, p), (3, f), (4, fi)]);
         let res_bind = [
-            bind(&self.res_pipe, 0, &group0),
-            bind(&self.res_pipe, 1, &[&self.res_uniform, &src.buf, &dst.buf]),
+            bind(&self.res_pipe, 0, &[(0, u), (2, n), (3, f), (4, fi)]),
+            bind(
+                &self.res_pipe,
+                1,
+                &[(0, &self.res_uniform), (1, &src.buf), (2, &dst.buf)],
+            ),
         ];
         self.bufs = Some(Buffers {
             points,
             nodes,
             flags,
+            fine,
             src,
             dst,
             readback,
             map_bind,
             mark_bind,
+            fine_bind,
             res_bind,
         });
         Ok(())
@@ -260,15 +286,19 @@ impl GpuWarper {
         }
         let out_len = window.width() * window.height() * c;
         let pts: &[f32] = bytemuck::cast_slice(&field.points);
-        self.ensure(
+        let kf = fine_spacing(k);
+        let m = (k / kf) as usize;
+        let (fnx, fny) = ((nx - 1) * m + 1, (ny - 1) * m + 1);
+        self.ensure([
             (pts.len() as u64 * 4).max(16),
             (nx * ny * 8) as u64,
+            (fnx * fny * 8) as u64,
             (packed.len() * 4) as u64,
             (out_len * 4) as u64,
-        )?;
+        ])?;
         let b = self.bufs.as_ref().expect("ensured");
         let u = |v: i32| v as u32;
-        let map_params: [u32; 8] = [
+        let map_params: [u32; 12] = [
             field.kind.code(),
             field.points.len() as u32,
             u(k),
@@ -277,6 +307,10 @@ impl GpuWarper {
             u(b0),
             nx as u32,
             ny as u32,
+            u(kf),
+            fnx as u32,
+            fny as u32,
+            0,
         ];
         let filter = match params.filter {
             Filter::Bilinear => 0,
@@ -315,6 +349,11 @@ impl GpuWarper {
                 pass.set_pipeline(&self.mark_pipe);
                 pass.set_bind_group(0, &b.mark_bind, &[]);
                 pass.dispatch_workgroups((field.points.len() as u32).div_ceil(64), 1, 1);
+                if k > 1 {
+                    pass.set_pipeline(&self.fine_pipe);
+                    pass.set_bind_group(0, &b.fine_bind, &[]);
+                    pass.dispatch_workgroups((fnx as u32).div_ceil(8), (fny as u32).div_ceil(8), 1);
+                }
             }
             pass.set_pipeline(&self.res_pipe);
             pass.set_bind_group(0, &b.res_bind[0], &[]);

@@ -2,7 +2,7 @@
 // `grid.rs` (`cell`, `NodeGrid::displacement`) and `resample.rs` (`fetch`,
 // `bilinear`, `cubic_weights`, `bicubic`, `source_pos`). Outside the source
 // bounds samples are transparent black. Appended to `map.wgsl` (uses its
-// `P`, `nodes`, `flags`, `node`, `lerp2` and `mls_displacement`).
+// `P`, `nodes`, `flags`, `fine`, `node`, `lerp2` and `refined_rel`).
 
 struct ResParams {
     wx0: i32,    // render window origin and size
@@ -28,25 +28,38 @@ fn lerp4(a: vec4<f32>, b: vec4<f32>, t: f32) -> vec4<f32> {
 }
 
 // Floor division by k > 0 (i32 `div_euclid`).
-fn cell_index(x: i32) -> i32 {
-    let q = x / P.k;
-    if (x < 0 && q * P.k != x) {
+fn floor_div(x: i32, k: i32) -> i32 {
+    let q = x / k;
+    if (x < 0 && q * k != x) {
         return q - 1;
     }
     return q;
 }
 
-fn cell_frac(x: i32, a: i32) -> f32 {
-    return f32(x - a * P.k) / f32(P.k);
+fn cell_frac(x: i32, a: i32, k: i32) -> f32 {
+    return f32(x - a * k) / f32(k);
+}
+
+// Fine-lattice interpolation in a refined cell (grid.rs `fine_at`).
+fn fine_at(x: i32, y: i32) -> vec2<f32> {
+    let m = P.k / P.kf;
+    let i = floor_div(x, P.kf);
+    let tx = cell_frac(x, i, P.kf);
+    let j = floor_div(y, P.kf);
+    let ty = cell_frac(y, j, P.kf);
+    let o = u32(j - P.b0 * m) * P.fnx + u32(i - P.a0 * m);
+    let c0 = lerp2(fine[o], fine[o + P.fnx], ty);
+    let c1 = lerp2(fine[o + 1u], fine[o + P.fnx + 1u], ty);
+    return lerp2(c0, c1, tx);
 }
 
 fn node_displacement(x: i32, y: i32) -> vec2<f32> {
-    let b = cell_index(y);
-    let ty = cell_frac(y, b);
-    let a = cell_index(x);
-    let tx = cell_frac(x, a);
-    if (atomicLoad(&flags[u32(b - P.b0) * P.nx + u32(a - P.a0)]) != 0u) {
-        return mls_displacement(vec2<f32>(f32(x) + 0.5, f32(y) + 0.5));
+    let b = floor_div(y, P.k);
+    let ty = cell_frac(y, b, P.k);
+    let a = floor_div(x, P.k);
+    let tx = cell_frac(x, a, P.k);
+    if (refined_rel(a - P.a0, b - P.b0)) {
+        return fine_at(x, y);
     }
     let c0 = lerp2(node(a, b), node(a, b + 1), ty);
     let c1 = lerp2(node(a + 1, b), node(a + 1, b + 1), ty);
