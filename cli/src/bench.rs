@@ -43,9 +43,22 @@ pub fn run(cmd: &Bench) -> Result<(), String> {
     }
 }
 
-/// Median wall time of `reps` runs of `f` after one warm-up run, in ms.
-fn time_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+/// Process CPU time (all threads) in ms, from /proc/self/stat (Linux).
+fn cpu_ms() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime, stime are 14, 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks * 10.0) // USER_HZ = 100
+}
+
+/// Median wall time of `reps` runs of `f` after one warm-up run, and the
+/// mean CPU time per run (all threads; `None` off Linux), in ms. On a busy
+/// machine the wall time grows but the CPU time stays the work done.
+fn time_ms(reps: usize, mut f: impl FnMut()) -> (f64, Option<f64>) {
     f();
+    let c0 = cpu_ms();
     let mut t: Vec<f64> = (0..reps.max(1))
         .map(|_| {
             let s = Instant::now();
@@ -53,8 +66,9 @@ fn time_ms(reps: usize, mut f: impl FnMut()) -> f64 {
             s.elapsed().as_secs_f64() * 1e3
         })
         .collect();
+    let cpu = c0.zip(cpu_ms()).map(|(a, b)| (b - a) / t.len() as f64);
     t.sort_by(|a, b| a.total_cmp(b));
-    t[t.len() / 2]
+    (t[t.len() / 2], cpu)
 }
 
 fn frame<T: Sample>(r: Rect, c: usize, full: f32) -> Vec<T> {
@@ -103,9 +117,9 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
         let mut dv = ImageViewMut::packed(dst, r, 4).expect("packed view");
         warp_cpu(p, cons, &sv, &mut dv, r).expect("valid warp");
     };
-    let grid_f32 = time_ms(opts.reps, || run(&grid, &mut dst));
-    let exact_f32 = time_ms(opts.reps.min(3), || run(&exact, &mut dst));
-    let copy_f32 = time_ms(opts.reps, || {
+    let (grid_f32, grid_f32_cpu) = time_ms(opts.reps, || run(&grid, &mut dst));
+    let (exact_f32, _) = time_ms(opts.reps.min(3), || run(&exact, &mut dst));
+    let (copy_f32, _) = time_ms(opts.reps, || {
         dst.copy_from_slice(std::hint::black_box(&src))
     });
 
@@ -113,11 +127,11 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
     let src8 = frame::<u8>(r, 3, 255.0);
     let sv8 = ImageView::packed(&src8, r, 3).map_err(e)?;
     let mut dst8 = vec![0u8; src8.len()];
-    let grid_u8 = time_ms(opts.reps, || {
+    let (grid_u8, grid_u8_cpu) = time_ms(opts.reps, || {
         let mut dv = ImageViewMut::packed(&mut dst8, r, 3).expect("packed view");
         warp_cpu(&grid, cons, &sv8, &mut dv, r).expect("valid warp");
     });
-    let copy_u8 = time_ms(opts.reps, || {
+    let (copy_u8, _) = time_ms(opts.reps, || {
         dst8.copy_from_slice(std::hint::black_box(&src8))
     });
     let k = grid.grid_k();
@@ -130,7 +144,7 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
     } else {
         match Warper::new(Backend::Gpu) {
             Ok(mut wp) => {
-                let ms = time_ms(opts.reps, || {
+                let (ms, _) = time_ms(opts.reps, || {
                     let mut dv = ImageViewMut::packed(&mut dst, r, 4).expect("packed view");
                     wp.warp(&grid, cons, &sv, &mut dv, r).expect("valid warp");
                 });
@@ -145,14 +159,17 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
         "constraints": cons.src.len(),
         "threads": rayon::current_num_threads(),
         "grid_k": k,
-        "rgba_f32": { "grid_ms": grid_f32, "exact_ms": exact_f32, "copy_ms": copy_f32 },
-        "rgb_u8": { "grid_ms": grid_u8, "copy_ms": copy_u8 },
+        "rgba_f32": {
+            "grid_ms": grid_f32, "grid_cpu_ms": grid_f32_cpu, "exact_ms": exact_f32, "copy_ms": copy_f32
+        },
+        "rgb_u8": { "grid_ms": grid_u8, "grid_cpu_ms": grid_u8_cpu, "copy_ms": copy_u8 },
         "grid_max_error_px": grid_err,
         "grid_vs_copy": grid_f32 / copy_f32,
         "gpu": gpu,
     });
     if let Some(p) = peer {
         out["rgb_u8"]["peer_ms"] = json!(p.ms);
+        out["rgb_u8"]["peer_cpu_ms"] = json!(p.cpu_ms);
         out["peer"] = json!({
             "crate": "moving-least-squares-image 0.1 (reverse_sparse, rayon)",
             "subresolution": k,
@@ -180,11 +197,23 @@ fn print_table(v: &Value) {
         x.as_f64()
             .map_or("-".to_string(), |m| format!("{m:8.2} ms"))
     };
-    println!("  RGBA f32  grid   {}", ms(&v["rgba_f32"]["grid_ms"]));
+    println!(
+        "  RGBA f32  grid   {}  (CPU {})",
+        ms(&v["rgba_f32"]["grid_ms"]),
+        ms(&v["rgba_f32"]["grid_cpu_ms"])
+    );
     println!("  RGBA f32  exact  {}", ms(&v["rgba_f32"]["exact_ms"]));
     println!("  RGBA f32  copy   {}", ms(&v["rgba_f32"]["copy_ms"]));
-    println!("  RGB u8    grid   {}", ms(&v["rgb_u8"]["grid_ms"]));
-    println!("  RGB u8    peer   {}", ms(&v["rgb_u8"]["peer_ms"]));
+    println!(
+        "  RGB u8    grid   {}  (CPU {})",
+        ms(&v["rgb_u8"]["grid_ms"]),
+        ms(&v["rgb_u8"]["grid_cpu_ms"])
+    );
+    println!(
+        "  RGB u8    peer   {}  (CPU {})",
+        ms(&v["rgb_u8"]["peer_ms"]),
+        ms(&v["rgb_u8"]["peer_cpu_ms"])
+    );
     println!("  RGB u8    copy   {}", ms(&v["rgb_u8"]["copy_ms"]));
     println!(
         "  grid max error   {:.4} px, peer {}",
@@ -209,6 +238,7 @@ mod peer {
 
     pub struct Peer {
         pub ms: f64,
+        pub cpu_ms: Option<f64>,
         pub max_error: f64,
     }
 
@@ -227,7 +257,7 @@ mod peer {
         let img = image023::RgbImage::from_raw(w, h, src8.to_vec())?;
         let s: Vec<(f32, f32)> = cons.src.iter().map(|p| (p[0], p[1])).collect();
         let t: Vec<(f32, f32)> = cons.dst.iter().map(|p| (p[0], p[1])).collect();
-        let ms = time_ms(reps, || {
+        let (ms, cpu_ms) = time_ms(reps, || {
             std::hint::black_box(reverse_sparse(&img, &s, &t, factor, deform_rigid));
         });
         // Its map: rigid MLS (t → s) at pixel coordinates (x, y) on nodes every
@@ -261,6 +291,7 @@ mod peer {
         }
         Some(Peer {
             ms,
+            cpu_ms,
             max_error: worst,
         })
     }

@@ -178,10 +178,24 @@ impl NodeGrid {
         let (fa0, fb0) = (self.a0 * m, self.b0 * m);
         let mut fine = vec![[0f32; 2]; fnx * fny];
         let this = &*self;
+        let (cx, m) = (self.nx - 1, m as usize);
         fine.par_chunks_mut(fnx).enumerate().for_each(|(j, row)| {
-            let idx: Vec<usize> = (0..fnx)
-                .filter(|&i| this.fine_needed(i as i32, j as i32))
-                .collect();
+            // The nodes `fine_needed` selects, found from the refined cells of
+            // the one or two cell rows this fine row touches.
+            let mut need = vec![false; fnx];
+            let (b, on_edge) = (j / m, j % m == 0);
+            for cb in [Some(b), (on_edge && b > 0).then(|| b - 1)]
+                .into_iter()
+                .flatten()
+            {
+                if cb >= this.ny - 1 {
+                    continue;
+                }
+                for a in (0..cx).filter(|&a| this.refine[cb * this.nx + a]) {
+                    need[a * m..=a * m + m].iter_mut().for_each(|n| *n = true);
+                }
+            }
+            let idx: Vec<usize> = (0..fnx).filter(|&i| need[i]).collect();
             if idx.is_empty() {
                 return;
             }

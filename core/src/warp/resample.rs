@@ -22,24 +22,19 @@ fn fetch<T: Sample, const C: usize>(src: &ImageView<T>, x: i32, y: i32) -> [f32;
     std::array::from_fn(|c| row[c].to_f32())
 }
 
-/// `x.floor()` for |x| < 2³¹ without a libm call (baseline x86-64 has no
-/// SSE4.1 `roundps`); identical results in that range.
+/// `x.floor() as i32` for |x| < 2³¹ without a libm call (baseline x86-64
+/// has no SSE4.1 `roundps`); identical results in that range.
 #[inline(always)]
-pub fn floor(x: f32) -> f32 {
-    let t = x as i32 as f32;
-    if t > x {
-        t - 1.0
-    } else {
-        t
-    }
+pub fn ifloor(x: f32) -> i32 {
+    let i = x as i32;
+    i - ((i as f32) > x) as i32
 }
 
 /// Bilinear sample at source index position (sx, sy).
 #[inline(always)]
 pub fn bilinear<T: Sample, const C: usize>(src: &ImageView<T>, sx: f32, sy: f32) -> [f32; C] {
-    let (fx, fy) = (floor(sx), floor(sy));
-    let (tx, ty) = (sx - fx, sy - fy);
-    let (ix, iy) = (fx as i32, fy as i32);
+    let (ix, iy) = (ifloor(sx), ifloor(sy));
+    let (tx, ty) = (sx - ix as f32, sy - iy as f32);
     let b = src.bounds();
     let (p00, p10, p01, p11): ([f32; C], [f32; C], [f32; C], [f32; C]);
     if ix >= b.x0 && ix + 1 < b.x1 && iy >= b.y0 && iy + 1 < b.y1 {
@@ -73,9 +68,8 @@ pub fn cubic_weights(t: f32) -> [f32; 4] {
 /// Bicubic (Catmull-Rom) sample at source index position (sx, sy).
 #[inline(always)]
 pub fn bicubic<T: Sample, const C: usize>(src: &ImageView<T>, sx: f32, sy: f32) -> [f32; C] {
-    let (fx, fy) = (floor(sx), floor(sy));
-    let (wx, wy) = (cubic_weights(sx - fx), cubic_weights(sy - fy));
-    let (ix, iy) = (fx as i32, fy as i32);
+    let (ix, iy) = (ifloor(sx), ifloor(sy));
+    let (wx, wy) = (cubic_weights(sx - ix as f32), cubic_weights(sy - iy as f32));
     let mut acc = [0f32; C];
     for (j, wyj) in wy.iter().enumerate() {
         let mut row = [0f32; C];
