@@ -136,7 +136,18 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
     });
     let k = grid.grid_k();
     let grid_err = grid_error(&field, r, k);
+    // The peer at our k, and at the coarsest subresolution whose error is no
+    // larger than ours (its grid has no refinement, so it needs a finer one).
     let peer = peer::measure(&src8, w, h, cons, k, &field, opts.reps);
+    let peer_equal = peer.as_ref().and_then(|p| {
+        if p.max_error <= grid_err {
+            return None;
+        }
+        (1..k).rev().find_map(|f| {
+            let q = peer::measure(&src8, w, h, cons, f, &field, opts.reps.min(3))?;
+            (q.max_error <= grid_err).then_some((f, q))
+        })
+    });
 
     // GPU, when an adapter exists.
     let gpu = if opts.no_gpu {
@@ -175,7 +186,13 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
             "subresolution": k,
             "max_error_px": p.max_error,
         });
-        out["grid_vs_peer"] = json!(grid_u8 / p.ms);
+        out["grid_vs_peer_same_k"] = json!(grid_u8 / p.ms);
+        // Equal or lower error: the peer at our k if that is accurate enough.
+        let (f, q) = peer_equal.unwrap_or((k, p));
+        out["peer_equal_error"] = json!({
+            "subresolution": f, "ms": q.ms, "cpu_ms": q.cpu_ms, "max_error_px": q.max_error
+        });
+        out["grid_vs_peer"] = json!(grid_u8 / q.ms);
     }
     if opts.json {
         println!(
@@ -220,9 +237,16 @@ fn print_table(v: &Value) {
         v["grid_max_error_px"].as_f64().unwrap_or(f64::NAN),
         v["peer"]["max_error_px"]
     );
+    let pe = &v["peer_equal_error"];
     println!(
-        "  grid_vs_peer {}  grid_vs_copy {}",
-        v["grid_vs_peer"], v["grid_vs_copy"]
+        "  peer at equal error: subresolution {}, {} (error {} px)",
+        pe["subresolution"],
+        ms(&pe["ms"]),
+        pe["max_error_px"]
+    );
+    println!(
+        "  grid_vs_peer {}  grid_vs_peer_same_k {}  grid_vs_copy {}",
+        v["grid_vs_peer"], v["grid_vs_peer_same_k"], v["grid_vs_copy"]
     );
     if let Some(a) = v["gpu"]["adapter"].as_str() {
         println!(

@@ -48,7 +48,7 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             let mut dv = ImageViewMut::packed(&mut dst, frame, 4).unwrap();
             for (y, row) in dv.rows_mut(frame) {
-                render_row::<f32, 4>(&sv, Filter::Bilinear, &disp, y, frame, row);
+                render_row::<f32, f32, 4>(&sv, Filter::Bilinear, &disp, y, frame, row);
             }
         })
     });

@@ -11,6 +11,8 @@ use super::{Rect, WarpError};
 /// A pixel component type. Values are processed as `f32` in the component's
 /// own range (0..255 for `u8`, 0..65535 for `u16`, unbounded for `f32`).
 pub trait Sample: Copy + Default + Send + Sync + 'static {
+    /// The type is `f32` (sampled in place; integers go through an f32 copy).
+    const FLOAT: bool = false;
     /// Component value as f32, unscaled.
     fn to_f32(self) -> f32;
     /// Nearest representable value (clamped and rounded half up for
@@ -42,6 +44,7 @@ impl Sample for u16 {
 }
 
 impl Sample for f32 {
+    const FLOAT: bool = true;
     #[inline(always)]
     fn to_f32(self) -> f32 {
         self
@@ -155,6 +158,20 @@ impl<'a, T: Sample> ImageView<'a, T> {
     /// Components per pixel.
     pub fn components(&self) -> usize {
         self.layout.components
+    }
+
+    /// Packed f32 copy of the whole view (rows in parallel), same bounds.
+    pub fn to_f32(&self) -> Vec<f32> {
+        use rayon::prelude::*;
+        let (b, c) = (self.layout.bounds, self.layout.components);
+        let w = b.width() * c;
+        let mut out = vec![0f32; w * b.height()];
+        out.par_chunks_mut(w).enumerate().for_each(|(i, row)| {
+            for (o, v) in row.iter_mut().zip(self.row(b.y0 + i as i32)) {
+                *o = v.to_f32();
+            }
+        });
+        out
     }
 
     /// Components of row `y` (inside the bounds), from x0 to x1.

@@ -96,9 +96,11 @@ pub fn source_pos(x: i32, y: i32, d: [f32; 2]) -> Option<(f32, f32)> {
 }
 
 /// Render one output row `y`, pixels `window.x0..window.x1` with
-/// displacements `disp`, into `out` (`C` components per pixel).
-pub fn render_row<T: Sample, const C: usize>(
-    src: &ImageView<T>,
+/// displacements `disp`, into `out` (`C` components per pixel). The source
+/// type `S` may differ from the output type `T` (integer frames are sampled
+/// from an f32 copy, see `warp_cpu`).
+pub fn render_row<S: Sample, T: Sample, const C: usize>(
+    src: &ImageView<S>,
     filter: Filter,
     disp: &[[f32; 2]],
     y: i32,
@@ -112,8 +114,8 @@ pub fn render_row<T: Sample, const C: usize>(
         let v: [f32; C] = match source_pos(x, y, *d) {
             None => [0.0; C],
             Some((sx, sy)) => match filter {
-                Filter::Bilinear => bilinear::<T, C>(src, sx, sy),
-                Filter::Bicubic => bicubic::<T, C>(src, sx, sy),
+                Filter::Bilinear => bilinear::<S, C>(src, sx, sy),
+                Filter::Bicubic => bicubic::<S, C>(src, sx, sy),
             },
         };
         for c in 0..C {

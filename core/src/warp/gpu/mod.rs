@@ -279,11 +279,7 @@ impl GpuWarper {
         let (a0, b0, nx, ny) = node_range(window, k);
         let c = src.components();
         let sb = src.bounds();
-        // Packed f32 source.
-        let mut packed: Vec<f32> = Vec::with_capacity(sb.width() * sb.height() * c);
-        for y in sb.y0..sb.y1 {
-            packed.extend(src.row(y).iter().map(|v| v.to_f32()));
-        }
+        let packed = src.to_f32();
         let out_len = window.width() * window.height() * c;
         let pts: &[f32] = bytemuck::cast_slice(&field.points);
         let kf = fine_spacing(k);
