@@ -861,3 +861,25 @@ fn cpu_backend_warper_matches_warp_cpu() {
     w.warp(&p, &sc.constraints, &sv, &mut dv, sc.frame).unwrap();
     assert!(out == want);
 }
+
+#[test]
+fn auto_backend_never_fails() {
+    use bodyreshape_core::warp::{Backend, Warper};
+    // GPU when there is one, else the CPU with a log line: same pixels.
+    let mut w = Warper::new(Backend::Auto).unwrap();
+    println!("auto backend: {}", w.device_name());
+    let sc = small_scene();
+    let src = image::<f32>(sc.frame, 4, 1.0);
+    let p = WarpParams::default();
+    let want = warp_packed(&p, &sc.constraints, &src, sc.frame, 4, sc.frame);
+    let sv = ImageView::packed(&src, sc.frame, 4).unwrap();
+    let mut out = vec![0f32; src.len()];
+    let mut dv = ImageViewMut::packed(&mut out, sc.frame, 4).unwrap();
+    w.warp(&p, &sc.constraints, &sv, &mut dv, sc.frame).unwrap();
+    let d = out
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    assert!(d <= 1e-3, "auto backend differs from the CPU by {d}");
+}
