@@ -136,6 +136,10 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
     });
     let k = grid.grid_k();
     let grid_err = grid_error(&field, r, k);
+    // The map alone (nodes, refinement flags, fine lattice).
+    let (map_ms, map_cpu) = time_ms(opts.reps, || {
+        std::hint::black_box(NodeGrid::build(&field, r, k));
+    });
     // The peer at our k, and at the coarsest subresolution whose error is no
     // larger than ours (its grid has no refinement, so it needs a finer one).
     let peer = peer::measure(&src8, w, h, cons, k, &field, opts.reps);
@@ -174,6 +178,8 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
             "grid_ms": grid_f32, "grid_cpu_ms": grid_f32_cpu, "exact_ms": exact_f32, "copy_ms": copy_f32
         },
         "rgb_u8": { "grid_ms": grid_u8, "grid_cpu_ms": grid_u8_cpu, "copy_ms": copy_u8 },
+        "grid_map_ms": map_ms,
+        "grid_map_cpu_ms": map_cpu,
         "grid_max_error_px": grid_err,
         "grid_vs_copy": grid_f32 / copy_f32,
         "gpu": gpu,
@@ -220,6 +226,11 @@ fn print_table(v: &Value) {
         ms(&v["rgba_f32"]["grid_cpu_ms"])
     );
     println!("  RGBA f32  exact  {}", ms(&v["rgba_f32"]["exact_ms"]));
+    println!(
+        "  grid map only    {}  (CPU {})",
+        ms(&v["grid_map_ms"]),
+        ms(&v["grid_map_cpu_ms"])
+    );
     println!("  RGBA f32  copy   {}", ms(&v["rgba_f32"]["copy_ms"]));
     println!(
         "  RGB u8    grid   {}  (CPU {})",
