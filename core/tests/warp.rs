@@ -242,7 +242,7 @@ fn grid_deviation_within_quarter_pixel_at_default_k() {
         let (s, cons) = full_scene(protected);
         for v in VARIANTS {
             let f = prepare(&params(v, Quality::Exact, Filter::Bilinear), &cons).unwrap();
-            let ks: &[u32] = &[2, 4, 6, 8];
+            let ks: &[u32] = &[4, 8, 12, 16];
             for &k in ks {
                 let dev = grid_deviation(&f, s.frame, k);
                 println!("protected={protected} {v:?} k={k}: max deviation {dev:.4} px");

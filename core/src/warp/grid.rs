@@ -9,9 +9,10 @@
 //! within [`refine_radius`] of it are "refined": interpolated from a fine
 //! lattice of spacing [`fine_spacing`] (k/4, or 1 = exact per pixel) whose
 //! nodes are evaluated only where a refined cell needs them. The measured
-//! deviation decides k (see the `grid_deviation` test). Nodes are evaluated [`pad`] px beyond the window
-//! so that the refinement decision, like everything else, does not depend
-//! on the tiling.
+//! deviation decides k (see the `grid_deviation` test). Nodes are evaluated
+//! [`pad`] px beyond the window (a constraint up to 2k outside can refine a
+//! cell inside, and needs its own cell's nodes), so the refinement
+//! decision, like everything else, does not depend on the tiling.
 //!
 //! Nodes sit on the pixel centres (a·k + ½, b·k + ½) of a lattice anchored
 //! at pixel (0, 0), not at the render window, so any tiling of a frame sees

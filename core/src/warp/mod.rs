@@ -31,8 +31,11 @@ use rayon::prelude::*;
 use std::fmt;
 
 /// Default grid spacing in pixels (at render scale 1). Chosen from the
-/// measured grid-vs-exact deviation on the synthetic body scenes (see the
-/// `grid_deviation` test and `bodyreshape bench warp`).
+/// measured grid-vs-exact deviation on the synthetic 1080p body scenes
+/// (`grid_deviation` test; with refinement): k = 8 gives ≤ 0.15 px without
+/// and ≤ 0.24 px with background protection, all three variants; k = 12
+/// already exceeds 0.25 px with protection, while k = 4 and 6 cost more
+/// without being needed.
 pub const DEFAULT_GRID_K: u32 = 8;
 
 /// Coordinates beyond this magnitude (px) are rejected as out of range.
