@@ -615,6 +615,12 @@ fn malformed_images_are_refused() {
         ImageView::new(&data[1..], b, 4, 128),
         Err(WarpError::Image(_))
     ));
+    // Sizes that overflow address arithmetic are refused, not wrapped.
+    let huge = Rect::new(0, 0, 8, i32::MAX);
+    assert!(matches!(
+        ImageView::new(&data, huge, 4, isize::MAX / 4 * 4),
+        Err(WarpError::Image(_))
+    ));
     assert!(matches!(
         ImageView::packed(&data, Rect::new(0, 0, 0, 4), 4),
         Err(WarpError::Image(_))

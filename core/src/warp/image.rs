@@ -93,17 +93,16 @@ impl Layout {
             return Err(WarpError::Image("row bytes smaller than a row of pixels"));
         }
         let rows = bounds.height();
-        let needed = (rows - 1) * stride.unsigned_abs() + row_len;
-        if len < needed {
+        let span = (rows - 1).checked_mul(stride.unsigned_abs());
+        if span
+            .and_then(|s| s.checked_add(row_len))
+            .is_none_or(|needed| len < needed)
+        {
             return Err(WarpError::Image(
                 "buffer too small for bounds and row bytes",
             ));
         }
-        let origin = if stride < 0 {
-            (rows - 1) * stride.unsigned_abs()
-        } else {
-            0
-        };
+        let origin = if stride < 0 { span.unwrap_or(0) } else { 0 };
         Ok(Self {
             bounds,
             components,
