@@ -804,6 +804,41 @@ mod gpu {
     }
 
     #[test]
+    fn gpu_matches_cpu_on_degenerate_constraints() {
+        let Some(mut g) = gpu() else { return };
+        let frame = Rect::new(0, 0, 64, 48);
+        let src = image::<f32>(frame, 4, 1.0);
+        let mut far = small_scene().constraints;
+        far.src.push([1e6, -1e6]);
+        far.dst.push([1e6 + 50.0, -1e6]);
+        let sets = [
+            Constraints::default(),
+            Constraints {
+                src: vec![[20.0, 20.0]],
+                dst: vec![[17.0, 22.0]],
+            },
+            Constraints {
+                src: vec![[0.0, 0.0], [10.0, 0.0]],
+                dst: vec![[1.0, 0.0], [11.0, 2.0]],
+            },
+            Constraints {
+                src: vec![[5.0, 5.0], [5.0, 5.0], [40.0, 9.0]],
+                dst: vec![[6.0, 5.0], [6.0, 5.0], [40.0, 9.0]],
+            },
+            far,
+        ];
+        for (i, cons) in sets.iter().enumerate() {
+            for q in [Quality::Exact, Quality::default()] {
+                let p = params(Mls::Rigid, q, Filter::Bilinear);
+                let cpu = warp_packed(&p, cons, &src, frame, 4, frame);
+                let gpu = gpu_packed(&mut g, &p, cons, &src, frame, 4, frame);
+                let d = max_diff(&cpu, &gpu);
+                assert!(d <= 1e-3, "set {i} {q:?}: GPU differs by {d}");
+            }
+        }
+    }
+
+    #[test]
     fn gpu_reuses_context_across_frame_sizes() {
         let Some(mut g) = gpu() else { return };
         let p = WarpParams::default();
