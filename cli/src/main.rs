@@ -1,6 +1,7 @@
 //! `bodyreshape`: the command-line front end (model build and report; later batch, farm, demo
 //! and benchmarks).
 
+mod bench;
 mod model_cmd;
 mod picture;
 mod synth_cmd;
@@ -35,6 +36,9 @@ enum Command {
         #[command(subcommand)]
         command: track_cmd::EvalCommand,
     },
+    /// Benchmarks that print JSON (see `bench warp --help`).
+    #[command(subcommand)]
+    Bench(bench::Bench),
 }
 
 fn main() {
@@ -44,6 +48,7 @@ fn main() {
         Command::Synth(args) => synth_cmd::run(args),
         Command::Track(args) => track_cmd::run_track(args),
         Command::Eval { command } => track_cmd::run_eval(command),
+        Command::Bench(b) => bench::run(&b),
     };
     if let Err(e) = result {
         eprintln!("bodyreshape: {e}");

@@ -7,6 +7,7 @@
 //! - [`synth`]: synthetic footage with exact ground truth for measuring tracking and reshaping.
 //! - [`eval`]: tracking accuracy against ground truth and mattes.
 //! - [`track`]: the body tracker (features, silhouette fitting, local and global optimisation).
+//! - [`warp`]: moving-least-squares image warping on the CPU and the GPU.
 
 pub mod camera;
 pub mod eval;
@@ -15,3 +16,4 @@ pub mod render;
 pub mod synth;
 pub mod track;
 pub mod trackfile;
+pub mod warp;

@@ -53,7 +53,11 @@ pub fn facing_bonus(pose: &Pose, matte: &Mask) -> f64 {
 }
 
 /// Camera and candidate initial poses for a matte, best first.
-pub fn initialise(model: &BodyModel, rest: &RestShape, matte: &Mask) -> Option<(Camera, Vec<Pose>)> {
+pub fn initialise(
+    model: &BodyModel,
+    rest: &RestShape,
+    matte: &Mask,
+) -> Option<(Camera, Vec<Pose>)> {
     let (bb, centroid) = matte_extent(matte)?;
     let base = standing();
     let posed = model.pose(&base, &[]);

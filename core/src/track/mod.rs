@@ -349,7 +349,8 @@ pub fn track(
         .take(INIT_CANDIDATES)
         .map(|c| {
             let f = clip.fit_frame(0, &mean_shape, c, None, &mut timings);
-            let score = global::xor(&f.view, &mattes[0]) as f64 - init::facing_bonus(&f.pose, &mattes[0]);
+            let score =
+                global::xor(&f.view, &mattes[0]) as f64 - init::facing_bonus(&f.pose, &mattes[0]);
             (score, f.pose)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))

@@ -1,0 +1,278 @@
+//! Moving-least-squares deformation (Schaefer, McPhail & Warren 2006), in
+//! displacement form.
+//!
+//! For an evaluation point v with weights w_i = 1/|p_i − v|^(2α) (eq. 1),
+//! weighted centroids p*, q* (eq. 2) and centred p̂_i = p_i − p*,
+//! q̂_i = q_i − q*, the best transform l_v(x) = M(x − p*) + q* is
+//! * affine (eq. 5): M = (Σ w q̂ p̂ᵀ)(Σ w p̂ p̂ᵀ)⁻¹,
+//! * similarity (eq. 6–7, as a complex number): M = Σ w conj(p̂) q̂ / Σ w |p̂|²,
+//! * rigid (eq. 8–9): the similarity's complex M normalised to unit length.
+//!
+//! We write q_i = p_i + u_i and solve for the *displacement* f(v) − v. With
+//! d* = p* − v and û_i = u_i − u*, M − I = (Σ w û p̂ᵀ)(Σ w p̂ p̂ᵀ)⁻¹ (affine)
+//! or Σ w conj(p̂) û / Σ w |p̂|² (similarity), and
+//!   f(v) − v = u* − (M − I) d*.
+//! This form is exactly zero when no constraint moves (no cancellation
+//! between f(v) and v) and keeps f32 accurate far from the origin.
+//!
+//! One pass over the constraints accumulates weighted raw moments in
+//! coordinates relative to v (d_i = p_i − v); centred moments follow as
+//! Σ w p̂ p̂ᵀ = Σ w d dᵀ − (Σ w d) d*ᵀ and Σ w û p̂ᵀ = Σ w u dᵀ − (Σ w u) d*ᵀ.
+//! With α = 1, w|d|² = 1 per constraint, so these sums stay O(n) next to a
+//! constraint and the subtraction loses little; far from all constraints
+//! (distance R, spread s) the relative loss is ≈ ε·(R/s)², < 10⁻⁵ in a frame.
+//!
+//! `map.wgsl` is this file's GPU twin: `mls_displacement` there mirrors
+//! [`MlsField::displacement`] here step by step.
+
+use super::Mls;
+
+/// Below this squared distance (px²) the evaluation point *is* the
+/// constraint: return its displacement exactly (w_i would be infinite).
+pub const SNAP2: f32 = 1e-20;
+
+/// How the field is evaluated (uniform `kind` in `map.wgsl`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FieldKind {
+    /// MLS with the given transform class.
+    Mls(Mls),
+    /// A single (deduplicated) constraint: pure translation.
+    Translation,
+    /// No constraints: zero displacement.
+    Identity,
+}
+
+impl FieldKind {
+    /// Code shared with the shader.
+    pub fn code(self) -> u32 {
+        match self {
+            FieldKind::Mls(Mls::Affine) => 0,
+            FieldKind::Mls(Mls::Similarity) => 1,
+            FieldKind::Mls(Mls::Rigid) => 2,
+            FieldKind::Translation => 3,
+            FieldKind::Identity => 4,
+        }
+    }
+}
+
+/// Validated, scaled constraints of the *backward* map: positions p_i in the
+/// output image and displacements u_i to where the source is sampled.
+#[derive(Clone, Debug)]
+pub struct MlsField {
+    /// Evaluation kind.
+    pub kind: FieldKind,
+    /// Weight exponent α (w = |d|^(−2α)).
+    pub alpha: f32,
+    /// Positions and displacements, one `[px, py, ux, uy]` per constraint.
+    pub points: Vec<[f32; 4]>,
+}
+
+/// Raw moments relative to v: Σw, Σw d, Σw u, Σw d dᵀ (xx, xy, yy) and
+/// Σw u dᵀ (ux·dx, ux·dy, uy·dx, uy·dy).
+type Sums = [f32; 12];
+
+/// Add constraint `p` at offset (dx, dy) with weight w (the one loop body
+/// shared by the scalar and the lane evaluation).
+#[inline(always)]
+fn accumulate(a: &mut Sums, p: &[f32; 4], dx: f32, dy: f32, w: f32) {
+    let (wx, wy) = (w * dx, w * dy);
+    a[0] += w;
+    a[1] += wx;
+    a[2] += wy;
+    a[3] += w * p[2];
+    a[4] += w * p[3];
+    a[5] += wx * dx;
+    a[6] += wx * dy;
+    a[7] += wy * dy;
+    a[8] += wx * p[2];
+    a[9] += wy * p[2];
+    a[10] += wx * p[3];
+    a[11] += wy * p[3];
+}
+
+/// Centred moments (module docs).
+struct Pass2 {
+    sxx: f32,
+    sxy: f32,
+    syy: f32,
+    /// Σ w û_x p̂_x, Σ w û_x p̂_y, Σ w û_y p̂_x, Σ w û_y p̂_y.
+    dxx: f32,
+    dxy: f32,
+    dyx: f32,
+    dyy: f32,
+}
+
+/// Displacement from the raw moments.
+#[inline(always)]
+fn from_sums(variant: Mls, a: &Sums) -> [f32; 2] {
+    let ds = [a[1] / a[0], a[2] / a[0]];
+    let us = [a[3] / a[0], a[4] / a[0]];
+    let b = Pass2 {
+        sxx: a[5] - a[1] * ds[0],
+        sxy: a[6] - a[1] * ds[1],
+        syy: a[7] - a[2] * ds[1],
+        dxx: a[8] - a[3] * ds[0],
+        dxy: a[9] - a[3] * ds[1],
+        dyx: a[10] - a[4] * ds[0],
+        dyy: a[11] - a[4] * ds[1],
+    };
+    finish(variant, ds, us, &b)
+}
+
+#[inline(always)]
+fn weight(d2: f32, alpha: f32) -> f32 {
+    if alpha == 1.0 {
+        1.0 / d2
+    } else {
+        d2.powf(-alpha)
+    }
+}
+
+impl MlsField {
+    /// Displacement f(v) − v at point v (pixel coordinates).
+    pub fn displacement(&self, v: [f32; 2]) -> [f32; 2] {
+        let variant = match self.kind {
+            FieldKind::Identity => return [0.0, 0.0],
+            FieldKind::Translation => return [self.points[0][2], self.points[0][3]],
+            FieldKind::Mls(m) => m,
+        };
+        let mut a: Sums = [0.0; 12];
+        for p in &self.points {
+            let (dx, dy) = (p[0] - v[0], p[1] - v[1]);
+            let d2 = dx * dx + dy * dy;
+            if d2 < SNAP2 {
+                return [p[2], p[3]];
+            }
+            accumulate(&mut a, p, dx, dy, weight(d2, self.alpha));
+        }
+        from_sums(variant, &a)
+    }
+}
+
+/// M − I applied to d*, subtracted from u* (module docs). Falls back to the
+/// translation u* where the local moment matrix is singular.
+#[inline(always)]
+fn finish(variant: Mls, ds: [f32; 2], us: [f32; 2], b: &Pass2) -> [f32; 2] {
+    let (re, im) = match variant {
+        Mls::Affine => {
+            let tr = b.sxx + b.syy;
+            let det = b.sxx * b.syy - b.sxy * b.sxy;
+            let regular = det > 1e-10 * tr * tr; // false for NaN too
+            if !regular {
+                return us;
+            }
+            // y = S⁻¹ d*, then (M − I) d* = D y.
+            let yx = (b.syy * ds[0] - b.sxy * ds[1]) / det;
+            let yy = (b.sxx * ds[1] - b.sxy * ds[0]) / det;
+            return [
+                us[0] - (b.dxx * yx + b.dxy * yy),
+                us[1] - (b.dyx * yx + b.dyy * yy),
+            ];
+        }
+        Mls::Similarity => {
+            let mu = b.sxx + b.syy;
+            let regular = mu > 0.0;
+            if !regular {
+                return us;
+            }
+            ((b.dxx + b.dyy) / mu, (b.dyx - b.dxy) / mu)
+        }
+        Mls::Rigid => {
+            // c = μ + δ; rotation r = c/|c|; r − 1 without cancellation.
+            let cr = b.sxx + b.syy + (b.dxx + b.dyy);
+            let ci = b.dyx - b.dxy;
+            let h = (cr * cr + ci * ci).sqrt();
+            let regular = h > 0.0;
+            if !regular {
+                return us;
+            }
+            let re = if cr > 0.0 {
+                -(ci * ci) / (h * (cr + h))
+            } else {
+                (cr - h) / h
+            };
+            (re, ci / h)
+        }
+    };
+    [
+        us[0] - (re * ds[0] - im * ds[1]),
+        us[1] - (im * ds[0] + re * ds[1]),
+    ]
+}
+
+/// Lanes evaluated together by [`MlsField::displacement_row`].
+const LANES: usize = 8;
+
+impl MlsField {
+    /// Displacements at `(xs[j], y)` for all j; bit-identical to calling
+    /// [`Self::displacement`] on each point (same operations per lane, in the
+    /// same constraint order), but vectorised across points.
+    pub fn displacement_row(&self, xs: &[f32], y: f32, out: &mut [[f32; 2]]) {
+        let FieldKind::Mls(variant) = self.kind else {
+            for (o, &x) in out.iter_mut().zip(xs) {
+                *o = self.displacement([x, y]);
+            }
+            return;
+        };
+        for (xc, oc) in xs.chunks(LANES).zip(out.chunks_mut(LANES)) {
+            if xc.len() < LANES {
+                for (o, &x) in oc.iter_mut().zip(xc) {
+                    *o = self.displacement([x, y]);
+                }
+                continue;
+            }
+            let mut vx = [0f32; LANES];
+            vx.copy_from_slice(xc);
+            let r = if self.alpha == 1.0 {
+                self.lanes(variant, &vx, y, |d2| 1.0 / d2)
+            } else {
+                let a = self.alpha;
+                self.lanes(variant, &vx, y, |d2| d2.powf(-a))
+            };
+            for (l, o) in oc.iter_mut().enumerate() {
+                *o = r[l].unwrap_or_else(|| self.displacement([vx[l], y]));
+            }
+        }
+    }
+
+    /// One block of lanes; `None` for lanes that sit on a constraint. Sums
+    /// are kept as one array per moment so the lane loop vectorises.
+    // Not inlined: inlined into the chunk loop it stops vectorising (3× slower).
+    #[inline(never)]
+    fn lanes(
+        &self,
+        variant: Mls,
+        vx: &[f32; LANES],
+        vy: f32,
+        weight: impl Fn(f32) -> f32,
+    ) -> [Option<[f32; 2]>; LANES] {
+        let mut snapped = [false; LANES];
+        let mut a = [[0f32; LANES]; 12];
+        for p in &self.points {
+            let dy = p[1] - vy;
+            for l in 0..LANES {
+                let dx = p[0] - vx[l];
+                let d2 = dx * dx + dy * dy;
+                snapped[l] |= d2 < SNAP2;
+                let w = weight(d2);
+                // Same operations as `accumulate`, lane l.
+                let (wx, wy) = (w * dx, w * dy);
+                a[0][l] += w;
+                a[1][l] += wx;
+                a[2][l] += wy;
+                a[3][l] += w * p[2];
+                a[4][l] += w * p[3];
+                a[5][l] += wx * dx;
+                a[6][l] += wx * dy;
+                a[7][l] += wy * dy;
+                a[8][l] += wx * p[2];
+                a[9][l] += wy * p[2];
+                a[10][l] += wx * p[3];
+                a[11][l] += wy * p[3];
+            }
+        }
+        std::array::from_fn(|l| {
+            (!snapped[l]).then(|| from_sums(variant, &std::array::from_fn(|i| a[i][l])))
+        })
+    }
+}
