@@ -1,13 +1,14 @@
 //! Global optimisation (paper §4.2, Fig. 4c): for each kinematic sub-chain whose own silhouette
 //! error stays high after the local step, a particle search over that chain's DOFs scored by
-//! the silhouette XOR (pixels where exactly one of model and matte is set), then local
-//! refinement by the caller. Left/right swaps of a limb pair are always among the particles.
+//! the silhouette XOR (pixels where exactly one of model and matte is set) plus the feature
+//! residuals (which tell a limb crossing in front from one behind, where the silhouettes are
+//! alike), then local refinement by the caller. Left/right swaps of a limb pair are always
+//! among the particles.
 
-use super::fit::{model_view, ModelView};
+use super::fit::ModelView;
 use super::mask::Mask;
-use crate::camera::Camera;
 use crate::model::skeleton::joint;
-use crate::model::{BodyModel, Pose, RestShape};
+use crate::model::{BodyModel, Pose};
 use crate::render::NO_TRIANGLE;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -90,38 +91,38 @@ fn dof_indices(chain: &Chain) -> Vec<usize> {
         .collect()
 }
 
-/// Particle search over one chain; returns the best pose found and its XOR (the input pose is
-/// one of the particles, so the result never gets worse).
-#[allow(clippy::too_many_arguments)]
+/// The pose with a chain's angles exchanged with its mirror chain's (legs or arms crossed
+/// over); sideways and twist angles change sign under the mirror. None for the torso.
+pub fn swapped(pose: &Pose, chain: usize) -> Option<Pose> {
+    let c = &CHAINS[chain];
+    let m = c.mirror?;
+    let (idx, other) = (dof_indices(c), dof_indices(&CHAINS[m]));
+    let mut p = *pose;
+    for (k, (a, b)) in idx.iter().zip(&other).enumerate() {
+        let sign = if DOF_SIGN_FLIPS.contains(&k) {
+            -1.0
+        } else {
+            1.0
+        };
+        p.0[*a] = sign * pose.0[*b];
+        p.0[*b] = sign * pose.0[*a];
+    }
+    Some(p.clamped())
+}
+
+/// Particle search over one chain, lower `score` is better; returns the best pose and score
+/// (the input pose and its mirror swap are particles, so the result never gets worse).
 pub fn search_chain(
-    model: &BodyModel,
-    rest: &RestShape,
     pose: &Pose,
-    cam: &Camera,
-    matte: &Mask,
     chain: usize,
     particles: usize,
     seed: u64,
-) -> (Pose, usize) {
-    let c = &CHAINS[chain];
-    let idx = dof_indices(c);
-    let mut best = (*pose, xor(&model_view(model, rest, pose, cam), matte));
-    if let Some(m) = c.mirror {
-        // Swap this chain's angles with its mirror chain (legs or arms crossed over); sideways
-        // angles change sign under the mirror.
-        let other = dof_indices(&CHAINS[m]);
-        let mut p = *pose;
-        for (k, (a, b)) in idx.iter().zip(&other).enumerate() {
-            let sign = if DOF_SIGN_FLIPS.contains(&k) {
-                -1.0
-            } else {
-                1.0
-            };
-            p.0[*a] = sign * pose.0[*b];
-            p.0[*b] = sign * pose.0[*a];
-        }
-        let p = p.clamped();
-        let x = xor(&model_view(model, rest, &p, cam), matte);
+    score: &dyn Fn(&Pose) -> f64,
+) -> (Pose, f64) {
+    let idx = dof_indices(&CHAINS[chain]);
+    let mut best = (*pose, score(pose));
+    if let Some(p) = swapped(pose, chain) {
+        let x = score(&p);
         if x < best.1 {
             best = (p, x);
         }
@@ -136,7 +137,7 @@ pub fn search_chain(
                 p.0[d] += normal.sample(&mut rng);
             }
             let p = p.clamped();
-            let x = xor(&model_view(model, rest, &p, cam), matte);
+            let x = score(&p);
             if x < best.1 {
                 best = (p, x);
             }

@@ -127,6 +127,34 @@ impl Clip<'_> {
             .collect()
     }
 
+    /// Global score of a pose: silhouette XOR (pixels) plus the robust feature residuals
+    /// (pixels², each capped at 25).
+    fn global_score(
+        &self,
+        rest: &crate::model::RestShape,
+        pose: &Pose,
+        t: usize,
+        obs: &[SurfaceObs],
+    ) -> f64 {
+        let view = fit::model_view(self.model, rest, pose, &self.cam);
+        let mut posed = Vec::new();
+        self.model.pose_rest(pose, rest, &mut posed);
+        let features: f64 = obs
+            .iter()
+            .map(|o| {
+                let tri = self.model.triangles[o.triangle as usize];
+                let mut p = [0.0; 3];
+                for k in 0..3 {
+                    let v = posed[tri[k] as usize];
+                    (0..3).for_each(|c| p[c] += o.bary[k] * v[c] as f64);
+                }
+                let uv = self.cam.project(p);
+                ((uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)).min(25.0)
+            })
+            .sum();
+        global::xor(&view, &self.mattes[t]) as f64 + features
+    }
+
     /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
     /// `prev`: the previous frame's model view, when there is one; `start` is then the pose
     /// predicted for this frame and anchors the smoothness prior.
@@ -159,28 +187,30 @@ impl Clip<'_> {
         let t1 = Instant::now();
         let errors = global::chain_errors(self.model, &r.view, &self.mattes[t]);
         let rest = self.model.rest_shape(shape);
+        let score = |p: &Pose| self.global_score(&rest, p, t, &obs);
         let mut pose = r.pose;
-        let mut improved = false;
-        let mut best_xor = global::xor(&r.view, &self.mattes[t]);
+        let mut best = score(&pose);
+        let start_score = best;
         for (c, e) in errors.iter().enumerate() {
-            if *e > self.opts.chain_threshold {
-                let (p, x) = global::search_chain(
-                    self.model,
-                    &rest,
-                    &pose,
-                    &self.cam,
-                    &self.mattes[t],
-                    c,
-                    self.opts.particles,
-                    t as u64,
-                );
-                if x < best_xor {
-                    pose = p;
-                    best_xor = x;
-                    improved = true;
+            // Limbs that stay wrong get a particle search; a limb pair is always tested for
+            // a crossing-over swap (alike in silhouette, told apart by the features).
+            let (p, x) = if *e > self.opts.chain_threshold {
+                global::search_chain(&pose, c, self.opts.particles, t as u64, &score)
+            } else {
+                match global::swapped(&pose, c) {
+                    Some(p) if !obs.is_empty() => {
+                        let x = score(&p);
+                        (p, x)
+                    }
+                    _ => continue,
                 }
+            };
+            if x < best {
+                pose = p;
+                best = x;
             }
         }
+        let improved = best < start_score;
         timings.global += t1.elapsed().as_secs_f64();
         if improved {
             let t2 = Instant::now();
