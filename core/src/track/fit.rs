@@ -6,7 +6,7 @@
 //! re-established after every accepted step (ICP style).
 
 use super::kinematics::{apply_step, Kinematics};
-use super::mask::{feature_transform, Mask};
+use super::mask::{self, feature_transform, Mask};
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape, POSE_DOFS};
 use crate::render::{self, Visibility, NO_TRIANGLE};
@@ -78,24 +78,7 @@ pub fn model_view(model: &BodyModel, rest: &RestShape, pose: &Pose, cam: &Camera
         h as usize,
         render::min_depth(cam),
     );
-    let (w, h) = (w as usize, h as usize);
-    let inside = |i: usize| vis.triangle[i] != NO_TRIANGLE;
-    let contour = (0..w * h)
-        .filter(|&i| {
-            if !inside(i) {
-                return false;
-            }
-            let (x, y) = (i % w, i / w);
-            x == 0
-                || y == 0
-                || x == w - 1
-                || y == h - 1
-                || !inside(i - 1)
-                || !inside(i + 1)
-                || !inside(i - w)
-                || !inside(i + w)
-        })
-        .collect();
+    let contour = mask::contour(w as usize, h as usize, |i| vis.triangle[i] != NO_TRIANGLE);
     ModelView { vis, contour }
 }
 

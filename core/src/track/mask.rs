@@ -85,6 +85,27 @@ pub fn feature_transform(seed: &[bool], w: usize, h: usize) -> (Vec<f32>, Vec<u3
     (dist, nearest)
 }
 
+/// Pixels of a region (given by `inside`) that have an outside 4-neighbour or lie on the
+/// image border.
+pub fn contour(w: usize, h: usize, inside: impl Fn(usize) -> bool) -> Vec<usize> {
+    (0..w * h)
+        .filter(|&i| {
+            if !inside(i) {
+                return false;
+            }
+            let (x, y) = (i % w, i / w);
+            x == 0
+                || y == 0
+                || x == w - 1
+                || y == h - 1
+                || !inside(i - 1)
+                || !inside(i + 1)
+                || !inside(i - w)
+                || !inside(i + w)
+        })
+        .collect()
+}
+
 #[derive(Clone, Debug)]
 pub struct Mask {
     pub width: usize,
@@ -161,23 +182,7 @@ impl Mask {
 
     /// Inside pixels with an outside 4-neighbour (or on the image border).
     pub fn contour(&self) -> Vec<usize> {
-        let (w, h) = (self.width, self.height);
-        (0..w * h)
-            .filter(|&i| {
-                if !self.inside[i] {
-                    return false;
-                }
-                let (x, y) = (i % w, i / w);
-                x == 0
-                    || y == 0
-                    || x == w - 1
-                    || y == h - 1
-                    || !self.inside[i - 1]
-                    || !self.inside[i + 1]
-                    || !self.inside[i - w]
-                    || !self.inside[i + w]
-            })
-            .collect()
+        contour(self.width, self.height, |i| self.inside[i])
     }
 }
 
