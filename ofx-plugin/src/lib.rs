@@ -1,3 +1,8 @@
-//! OpenFX plugin for Body Reshape. The OFX layer and the two nodes land with issue 4;
-//! until then this crate only links the core so the workspace layout is in place.
-pub use bodyreshape_core as core;
+//! OpenFX plugin for Body Reshape: a safe OFX layer ([`ofx`], with all `unsafe` in
+//! [`ofx::sys`]) and the nodes built on it. A node is a [`ofx::sys::PluginRecord`] plus a
+//! dispatch function; adding one (Body Track) means adding its record to `export_plugins!`.
+
+pub mod ofx;
+pub mod reshape;
+
+export_plugins!(reshape::RECORD);

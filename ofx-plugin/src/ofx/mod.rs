@@ -1,0 +1,165 @@
+//! Safe OFX layer over `openfx-sys`. [`sys`] holds all the `unsafe` code; this module adds
+//! the error type and typed helpers for describing parameters and clips, so that a node is
+//! plain Rust: a dispatch function from action names to handlers.
+
+pub mod sys;
+
+pub use sys::{stat, Clip, Depth, Effect, Image, Param, ParamSet, PropSet};
+
+use openfx_sys as ofx;
+use std::fmt;
+
+/// Why an action failed.
+#[derive(Debug)]
+pub enum Error {
+    /// A host call returned this status.
+    Status(&'static str, ofx::OfxStatus),
+    /// A failure to report to the user.
+    Msg(String),
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Status(what, s) => write!(f, "host call {what} returned status {s}"),
+            Error::Msg(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// Result of OFX calls and actions.
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// `kOfxStatReplyDefault`: let the host do its default.
+pub fn reply_default() -> Result<ofx::OfxStatus> {
+    Ok(stat::REPLY_DEFAULT)
+}
+
+/// Common descriptor properties of a parameter.
+pub fn describe_param(p: &PropSet, label: &str, hint: &str) -> Result<()> {
+    p.set_str(ofx::kOfxPropLabel, 0, label)?;
+    p.set_str(ofx::kOfxParamPropHint, 0, hint)
+}
+
+/// A double parameter with default, hard range and display range.
+pub struct DoubleParam<'a> {
+    /// Script name.
+    pub name: &'a str,
+    /// UI label.
+    pub label: &'a str,
+    /// Tooltip.
+    pub hint: &'a str,
+    /// Default value.
+    pub default: f64,
+    /// Hard range.
+    pub range: (f64, f64),
+    /// Slider range.
+    pub display: (f64, f64),
+    /// Keyframable.
+    pub animates: bool,
+}
+
+impl DoubleParam<'_> {
+    /// Define it in `params`.
+    pub fn define(&self, params: &ParamSet) -> Result<PropSet> {
+        let p = params.define(ofx::kOfxParamTypeDouble, self.name)?;
+        describe_param(&p, self.label, self.hint)?;
+        p.set_double(ofx::kOfxParamPropDefault, 0, self.default)?;
+        p.set_double(ofx::kOfxParamPropMin, 0, self.range.0)?;
+        p.set_double(ofx::kOfxParamPropMax, 0, self.range.1)?;
+        p.set_double(ofx::kOfxParamPropDisplayMin, 0, self.display.0)?;
+        p.set_double(ofx::kOfxParamPropDisplayMax, 0, self.display.1)?;
+        p.set_int(ofx::kOfxParamPropAnimates, 0, self.animates as i32)?;
+        Ok(p)
+    }
+}
+
+/// A boolean parameter.
+pub fn define_bool(
+    params: &ParamSet,
+    name: &str,
+    label: &str,
+    hint: &str,
+    default: bool,
+) -> Result<PropSet> {
+    let p = params.define(ofx::kOfxParamTypeBoolean, name)?;
+    describe_param(&p, label, hint)?;
+    p.set_int(ofx::kOfxParamPropDefault, 0, default as i32)?;
+    Ok(p)
+}
+
+/// A choice parameter with `options` (labels); default is option 0.
+pub fn define_choice(
+    params: &ParamSet,
+    name: &str,
+    label: &str,
+    hint: &str,
+    options: &[&str],
+) -> Result<PropSet> {
+    let p = params.define(ofx::kOfxParamTypeChoice, name)?;
+    describe_param(&p, label, hint)?;
+    for (i, o) in options.iter().enumerate() {
+        p.set_str(ofx::kOfxParamPropChoiceOption, i as i32, o)?;
+    }
+    p.set_int(ofx::kOfxParamPropDefault, 0, 0)?;
+    p.set_int(ofx::kOfxParamPropAnimates, 0, 0)?;
+    Ok(p)
+}
+
+/// An integer parameter with a range.
+pub fn define_int(
+    params: &ParamSet,
+    name: &str,
+    label: &str,
+    hint: &str,
+    default: i32,
+    range: (i32, i32),
+) -> Result<PropSet> {
+    let p = params.define(ofx::kOfxParamTypeInteger, name)?;
+    describe_param(&p, label, hint)?;
+    p.set_int(ofx::kOfxParamPropDefault, 0, default)?;
+    p.set_int(ofx::kOfxParamPropMin, 0, range.0)?;
+    p.set_int(ofx::kOfxParamPropMax, 0, range.1)?;
+    p.set_int(ofx::kOfxParamPropDisplayMin, 0, range.0)?;
+    p.set_int(ofx::kOfxParamPropDisplayMax, 0, range.1)?;
+    p.set_int(ofx::kOfxParamPropAnimates, 0, 0)?;
+    Ok(p)
+}
+
+/// A file-path string parameter (not animated).
+pub fn define_file_path(params: &ParamSet, name: &str, label: &str, hint: &str) -> Result<PropSet> {
+    let p = params.define(ofx::kOfxParamTypeString, name)?;
+    describe_param(&p, label, hint)?;
+    p.set_names(
+        ofx::kOfxParamPropStringMode,
+        &[ofx::kOfxParamStringIsFilePath],
+    )?;
+    p.set_int(ofx::kOfxParamPropStringFilePathExists, 0, 1)?;
+    p.set_int(ofx::kOfxParamPropAnimates, 0, 0)?;
+    p.set_str(ofx::kOfxParamPropDefault, 0, "")?;
+    Ok(p)
+}
+
+/// Render arguments of `kOfxImageEffectActionRender`.
+pub struct RenderArgs {
+    /// Frame time.
+    pub time: f64,
+    /// Render scale (x, y).
+    pub scale: [f64; 2],
+    /// Output pixels to fill.
+    pub window: bodyreshape_core::warp::Rect,
+}
+
+impl RenderArgs {
+    /// Read them from the action's in-arguments.
+    pub fn read(in_args: &PropSet) -> Result<RenderArgs> {
+        let w = in_args.get_ints::<4>(ofx::kOfxImageEffectPropRenderWindow)?;
+        Ok(RenderArgs {
+            time: in_args.get_double(ofx::kOfxPropTime, 0)?,
+            scale: in_args.get_doubles::<2>(ofx::kOfxImageEffectPropRenderScale)?,
+            window: bodyreshape_core::warp::Rect::new(w[0], w[1], w[2], w[3]),
+        })
+    }
+}
