@@ -1,1 +1,4 @@
-//! Helpers shared by the integration tests.
+//! Helpers shared by the integration tests: the offline OFX host and synthetic clips.
+
+pub mod clip;
+pub mod host;
