@@ -568,6 +568,9 @@ impl Instance {
                 let c = warp_constraints(fe, job.settings);
                 let params = warp_params(job.settings, scale);
                 self.warp(job.settings.backend, &params, &c, &sv, &mut dv, window)?;
+                if job.settings.protect {
+                    pin_background(&sv, &mut dv, window, fe.falloff, scale);
+                }
             }
         }
         let mask = match job.mask {
@@ -672,6 +675,47 @@ fn copy<T: Sample>(src: &ImageView<T>, dst: &mut ImageViewMut<T>, window: Rect) 
                 px.copy_from_slice(&src.row(y)[o..o + c]);
             } else {
                 px.fill(T::default());
+            }
+        }
+    }
+}
+
+/// Fade from the warped frame to the source outside the body's falloff box (see
+/// [`FrameEdit::falloff`]); beyond the feather the output is the source exactly.
+fn pin_background<T: Sample>(
+    src: &ImageView<T>,
+    dst: &mut ImageViewMut<T>,
+    window: Rect,
+    falloff: [f32; 5],
+    scale: [f32; 2],
+) {
+    let [x0, y0, x1, y1, feather] = falloff;
+    let c = src.components();
+    let sb = src.bounds();
+    for (y, row) in dst.rows_mut(window) {
+        let yc = (y as f32 + 0.5) / scale[1];
+        let dy = (y0 - yc).max(yc - y1).max(0.0);
+        for (i, px) in row.chunks_mut(c).enumerate() {
+            let x = window.x0 + i as i32;
+            let xc = (x as f32 + 0.5) / scale[0];
+            let d = (x0 - xc).max(xc - x1).max(0.0).hypot(dy);
+            if d <= 0.0 {
+                continue;
+            }
+            let t = (d / feather).min(1.0);
+            let keep = t * t * (3.0 - 2.0 * t);
+            let inside = x >= sb.x0 && x < sb.x1 && y >= sb.y0 && y < sb.y1;
+            for (ch, v) in px.iter_mut().enumerate() {
+                let s = if inside {
+                    src.row(y)[(x - sb.x0) as usize * c + ch].to_f32()
+                } else {
+                    0.0
+                };
+                *v = T::from_f32(if keep >= 1.0 {
+                    s
+                } else {
+                    v.to_f32() + (s - v.to_f32()) * keep
+                });
             }
         }
     }

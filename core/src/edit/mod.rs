@@ -18,7 +18,7 @@
 //! top-down pixels). The warp applies the render scale.
 
 use crate::camera::Camera;
-use crate::model::{BodyModel, Edit};
+use crate::model::{BodyModel, Edit, Pose};
 use crate::render::{self, NO_TRIANGLE};
 use crate::trackfile::Track;
 use crate::warp::protect::{self, Protection};
@@ -26,7 +26,7 @@ use crate::warp::{Constraints, Rect};
 use std::fmt;
 
 /// Constraint vertices per body part.
-pub const PER_PART: usize = 8;
+pub const PER_PART: usize = 10;
 
 /// Depth slack (model units, metres) within which a vertex counts as visible.
 const VISIBILITY_SLACK: f64 = 0.04;
@@ -127,6 +127,11 @@ pub struct FrameEdit {
     pub anchors: Vec<[f32; 2]>,
     /// Full-resolution frame in OFX pixels.
     pub frame: Rect,
+    /// Protection falloff `[x0, y0, x1, y1, feather]`: the bounding box of the tracked and
+    /// edited body grown by half the protection margin, and the margin. The warp is kept inside
+    /// the box and faded out over `feather` px beyond it, where the source is kept exactly:
+    /// MLS displacements decay only as 1/d², so anchors alone leave sub-pixel drift far away.
+    pub falloff: [f32; 5],
 }
 
 /// Constraints for `frame` of `track` seen from `view` under `edit`, or `None` when the
@@ -152,10 +157,7 @@ pub fn constraints_for_frame(
     let Some(ft) = track.frame(frame) else {
         return Ok(None);
     };
-    let delta = model.edit(&track.shape, edit);
-    let edited: Vec<f64> = track.shape.iter().zip(&delta).map(|(a, b)| a + b).collect();
-    let src_posed = model.pose(&ft.pose, &track.shape).vertices;
-    let dst_posed = model.pose(&ft.pose, &edited).vertices;
+    let (src_posed, dst_posed) = posed_pair(model, &track.shape, &ft.pose, edit);
     let src_uvz = render::project(camera, &src_posed);
     let dst_uvz = render::project(camera, &dst_posed);
     let [w, h] = camera.image_size();
@@ -184,16 +186,59 @@ pub fn constraints_for_frame(
         .step_by(OUTLINE_STRIDE)
         .map(|&p| to_ofx(p))
         .collect();
-    let anchors = protect::anchors(&outline, &protection(camera, &constraints, frame_rect));
+    let prot = protection(camera, &constraints, frame_rect);
+    let anchors = protect::anchors(&outline, &prot);
+    let grow = 0.5 * prot.margin;
+    let falloff = outline.iter().fold(
+        [
+            f32::INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NEG_INFINITY,
+            prot.margin,
+        ],
+        |b, p| {
+            [
+                b[0].min(p[0] - grow),
+                b[1].min(p[1] - grow),
+                b[2].max(p[0] + grow),
+                b[3].max(p[1] + grow),
+                b[4],
+            ]
+        },
+    );
     Ok(Some(FrameEdit {
         constraints,
         vertices: kept,
         anchors,
         frame: frame_rect,
+        falloff,
     }))
 }
 
-/// Protection layout: a margin of 3 % of the frame diagonal, and at least twice the largest
+/// The body with `shape` in `pose`, and the edited body (shape Λ + ΔΛ, same pose) standing on
+/// the same ground: shape changes move the skeleton's joints, so the edited body is shifted
+/// vertically until its lowest vertex is at the height of the tracked body's lowest vertex
+/// (feet stay on the floor; a taller actor grows upwards).
+pub fn posed_pair(
+    model: &BodyModel,
+    shape: &[f64],
+    pose: &Pose,
+    edit: &Edit,
+) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let delta = model.edit(shape, edit);
+    let edited: Vec<f64> = shape.iter().zip(&delta).map(|(a, b)| a + b).collect();
+    let src = model.pose(pose, shape).vertices;
+    let mut dst = model.pose(pose, &edited).vertices;
+    let low = |v: &[[f32; 3]]| v.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
+    let lift = low(&src) - low(&dst);
+    for p in &mut dst {
+        p[1] += lift;
+    }
+    (src, dst)
+}
+
+/// Protection layout: a margin of 6 % of the frame diagonal, and at least twice the largest
 /// constraint displacement so the ring never sits inside the moving band.
 fn protection(camera: &Camera, c: &Constraints, frame: Rect) -> Protection {
     let [w, h] = camera.image_size();
@@ -204,11 +249,11 @@ fn protection(camera: &Camera, c: &Constraints, frame: Rect) -> Protection {
         .zip(&c.dst)
         .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt())
         .fold(0.0f32, f32::max);
-    let margin = (0.03 * diag).max(2.0 * moved).max(4.0);
+    let margin = (0.06 * diag).max(2.0 * moved).max(4.0);
     Protection {
         margin,
         spacing: 0.6 * margin,
-        lattice: 2.4 * margin,
+        lattice: 1.2 * margin,
         frame,
     }
 }
