@@ -447,9 +447,13 @@ impl Instance {
     ) -> ofx::Result<i32> {
         let time = in_args.get_double(k::kOfxPropTime, 0)?;
         let s = Settings::at(&effect.params()?, time)?;
-        let identity = s.mix == 0.0
-            || (!s.overlay && s.edits_nothing())
-            || matches!(self.frame_edit(&s, time), Ok(None));
+        // A track that cannot be read is not identity: the render reports it.
+        let outside_track = self.track(&s.track_file).is_ok_and(|t| {
+            t.as_ref()
+                .as_ref()
+                .is_ok_and(|t| t.frame(time.round() as i64).is_none())
+        });
+        let identity = s.mix == 0.0 || (!s.overlay && s.edits_nothing()) || outside_track;
         if !identity {
             return ofx::reply_default();
         }

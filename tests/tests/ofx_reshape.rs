@@ -557,3 +557,26 @@ fn bad_track_files_fail_cleanly_with_a_message() {
     );
     render(&i, c, 0, &src, 1.0);
 }
+
+#[test]
+fn negative_row_bytes_render_the_same() {
+    let c = small();
+    let i = instance(c, Depth::U16, 4);
+    i.set_double("waist_girth", 20.0);
+    let src = c.image(0, Depth::U16, 4);
+    let up = render(&i, c, 0, &src, 1.0);
+    let mut flipped_src = src.clone();
+    flipped_src.negative_row_bytes = true;
+    let flipped_src = src.convert_layout_into(flipped_src);
+    let mut out = Img::new(Depth::U16, 4, c.window(1.0));
+    out.negative_row_bytes = true;
+    assert_eq!(
+        i.render(1.0, 1.0, c.window(1.0), &flipped_src, None, &mut out),
+        stat::OK
+    );
+    assert_eq!(max_diff(&out, &up), 0.0);
+    assert!(
+        out.data != up.data,
+        "the rows really are stored the other way round"
+    );
+}

@@ -149,6 +149,18 @@ impl Img {
         o
     }
     /// Image properties; `data` is the address of `self.data` (mutable for the output).
+    /// Copy the pixels of `self` into `layout` (same bounds, any row order).
+    pub fn convert_layout_into(&self, mut layout: Img) -> Img {
+        for y in self.bounds[1]..self.bounds[3] {
+            for x in self.bounds[0]..self.bounds[2] {
+                for c in 0..self.components {
+                    layout.set(x, y, c, self.get(x, y, c));
+                }
+            }
+        }
+        layout
+    }
+
     fn props(&self, data: usize) -> PropSet {
         let p = PropSet::default();
         let rb = self.row_len() as i32;
