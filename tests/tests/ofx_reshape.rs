@@ -102,6 +102,7 @@ fn describes_the_node() {
     for n in [
         "trackFile",
         "mlsVariant",
+        "falloff",
         "quality",
         "backend",
         "protectBackground",
@@ -236,10 +237,8 @@ fn waist_edit_widens_the_silhouette_by_the_projected_amount() {
     let measured = width(&out) - before;
     println!("waist rows {}..={}: width {before:.2} px, widening measured {measured:.2} px, projected {projected:.2} px", y - BAND, y + BAND);
     assert!(projected > 3.0, "the edit is visible: {projected} px");
-    // The sparse constraint subset (10 vertices per part) carries ~75 % of the silhouette
-    // change to the waist row; the issue asks for ±15 %, which this does not yet reach.
     assert!(
-        measured >= 0.6 * projected && measured <= 1.15 * projected,
+        (measured - projected).abs() <= 0.15 * projected,
         "measured {measured} vs projected {projected}"
     );
     // Background ≥ 2 body widths from the body is unchanged (protection on).
