@@ -549,6 +549,9 @@ impl Instance {
             }
             _ => None,
         };
+        if effect.aborted() {
+            return Ok(stat::OK);
+        }
         if src.depth != dst.depth || src.components != dst.components {
             return Err(ofx::Error::Msg("source and output formats differ".into()));
         }

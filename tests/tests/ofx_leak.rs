@@ -36,5 +36,10 @@ fn create_destroy_cycles_do_not_grow_memory() {
     }
     let grown = rss_kib() as i64 - before as i64;
     println!("RSS growth over 1000 create/destroy cycles: {grown} KiB");
-    assert!(grown < 2048, "grew {grown} KiB");
+    // Under valgrind RSS holds its shadow memory and freed-block quarantine; there the leak
+    // check is valgrind's own (definitely lost = 0, see README).
+    let valgrind = std::env::var("LD_PRELOAD").is_ok_and(|p| p.contains("vgpreload"));
+    if !valgrind {
+        assert!(grown < 2048, "grew {grown} KiB");
+    }
 }

@@ -46,7 +46,6 @@ fn check(what: &'static str, s: ofx::OfxStatus) -> Result<()> {
 
 #[derive(Clone, Copy)]
 struct Suites {
-    host_props: ofx::OfxPropertySetHandle,
     prop: *const ofx::OfxPropertySuiteV1,
     effect: *const ofx::OfxImageEffectSuiteV1,
     param: *const ofx::OfxParameterSuiteV1,
@@ -97,7 +96,6 @@ pub fn load_suites() -> Result<()> {
         }
     };
     let s = Suites {
-        host_props: h.host,
         prop: need(get(ofx::kOfxPropertySuite, 1), "property")?.cast(),
         effect: need(get(ofx::kOfxImageEffectSuite, 1), "image effect")?.cast(),
         param: need(get(ofx::kOfxParameterSuite, 1), "parameter")?.cast(),
@@ -143,11 +141,6 @@ unsafe impl Send for PropSet {}
 unsafe impl Sync for PropSet {}
 
 impl PropSet {
-    /// The host's own property set (name, capabilities).
-    pub fn host() -> Result<PropSet> {
-        Ok(PropSet(suites()?.host_props))
-    }
-
     /// String property `name`, index `i`.
     pub fn get_str(&self, name: &[u8], i: i32) -> Result<String> {
         let mut v: *mut c_char = std::ptr::null_mut();
