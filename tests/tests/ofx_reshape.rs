@@ -555,6 +555,25 @@ fn bad_track_files_fail_cleanly_with_a_message() {
         "fixing the parameter clears the message"
     );
     render(&i, c, 0, &src, 1.0);
+    // A view the track does not have.
+    i.set_int("view", 2);
+    let mut out = Img::new(Depth::F32, 4, c.window(1.0));
+    assert_eq!(
+        i.render(1.0, 1.0, c.window(1.0), &src, None, &mut out),
+        stat::FAILED
+    );
+    let msg = i.persistent_message().unwrap_or_default();
+    assert!(
+        msg.contains("view 2 requested but the track has 1 view"),
+        "{msg}"
+    );
+    i.set_int("view", 1);
+    render(&i, c, 0, &src, 1.0);
+    assert_eq!(
+        i.persistent_message(),
+        None,
+        "a good render clears the message"
+    );
 }
 
 #[test]
