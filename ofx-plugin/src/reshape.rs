@@ -206,7 +206,7 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
         &params,
         TRACK_FILE,
         "Track File",
-        "The .brtrack file Body Track wrote for this clip (model pose and shape per frame).",
+        "The track file (.track) Body Track or bodyreshape track wrote for this clip (pose per frame and shape).",
     )?;
     for a in Attribute::ALL {
         let (hard, soft) = attribute_range(a);
