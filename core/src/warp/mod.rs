@@ -60,10 +60,12 @@ impl Rect {
         Self { x0, y0, x1, y1 }
     }
     /// Width in pixels (0 if empty).
+    #[inline(always)]
     pub fn width(&self) -> usize {
         (self.x1 - self.x0).max(0) as usize
     }
     /// Height in pixels (0 if empty).
+    #[inline(always)]
     pub fn height(&self) -> usize {
         (self.y1 - self.y0).max(0) as usize
     }

@@ -35,12 +35,9 @@ pub fn ifloor(x: f32) -> i32 {
 pub fn bilinear<T: Sample, const C: usize>(src: &ImageView<T>, sx: f32, sy: f32) -> [f32; C] {
     let (ix, iy) = (ifloor(sx), ifloor(sy));
     let (tx, ty) = (sx - ix as f32, sy - iy as f32);
-    let b = src.bounds();
     let (p00, p10, p01, p11): ([f32; C], [f32; C], [f32; C], [f32; C]);
-    if ix >= b.x0 && ix + 1 < b.x1 && iy >= b.y0 && iy + 1 < b.y1 {
-        // Interior fast path: same values as `fetch`, fewer checks.
-        let i = (ix - b.x0) as usize * C;
-        let (r0, r1) = (&src.row(iy)[i..i + 2 * C], &src.row(iy + 1)[i..i + 2 * C]);
+    if let Some((r0, r1)) = src.quad(ix, iy) {
+        // Interior fast path: same values as `fetch`, one bounds check.
         p00 = std::array::from_fn(|c| r0[c].to_f32());
         p10 = std::array::from_fn(|c| r0[C + c].to_f32());
         p01 = std::array::from_fn(|c| r1[c].to_f32());
@@ -107,16 +104,29 @@ pub fn render_row<S: Sample, T: Sample, const C: usize>(
     window: Rect,
     out: &mut [T],
 ) {
+    // One loop per filter, so the choice is not re-made at every pixel.
+    match filter {
+        Filter::Bilinear => row_with::<S, T, C>(src, disp, y, window, out, bilinear::<S, C>),
+        Filter::Bicubic => row_with::<S, T, C>(src, disp, y, window, out, bicubic::<S, C>),
+    }
+}
+
+#[inline(always)]
+fn row_with<S: Sample, T: Sample, const C: usize>(
+    src: &ImageView<S>,
+    disp: &[[f32; 2]],
+    y: i32,
+    window: Rect,
+    out: &mut [T],
+    sample: impl Fn(&ImageView<S>, f32, f32) -> [f32; C],
+) {
     for ((x, px), d) in (window.x0..window.x1)
         .zip(out.chunks_exact_mut(C))
         .zip(disp)
     {
         let v: [f32; C] = match source_pos(x, y, *d) {
             None => [0.0; C],
-            Some((sx, sy)) => match filter {
-                Filter::Bilinear => bilinear::<S, C>(src, sx, sy),
-                Filter::Bicubic => bicubic::<S, C>(src, sx, sy),
-            },
+            Some((sx, sy)) => sample(src, sx, sy),
         };
         for c in 0..C {
             px[c] = T::from_f32(v[c]);
