@@ -111,18 +111,20 @@ pub fn swapped(pose: &Pose, chain: usize) -> Option<Pose> {
 }
 
 /// Particle search over one chain, lower `score` is better; returns the best pose and score
-/// (the input pose and its mirror swap are particles, so the result never gets worse).
+/// (the input pose and its mirror swap are particles, so the result never gets worse). The swap
+/// is charged `swap_margin`.
 pub fn search_chain(
     pose: &Pose,
     chain: usize,
     particles: usize,
     seed: u64,
+    swap_margin: f64,
     score: &dyn Fn(&Pose) -> f64,
 ) -> (Pose, f64) {
     let idx = dof_indices(&CHAINS[chain]);
     let mut best = (*pose, score(pose));
     if let Some(p) = swapped(pose, chain) {
-        let x = score(&p);
+        let x = score(&p) + swap_margin;
         if x < best.1 {
             best = (p, x);
         }

@@ -29,6 +29,8 @@ pub struct TrackOptions {
     pub particles: usize,
     /// Mean contour error (pixels) of a sub-chain above which it is searched globally.
     pub chain_threshold: f64,
+    /// How much better (share of the matte area, in score units) a left/right swap must be.
+    pub swap_margin: f64,
     pub solve_shape: bool,
 }
 
@@ -39,6 +41,7 @@ impl Default for TrackOptions {
             fit: FitSettings::default(),
             particles: 40,
             chain_threshold: 2.0,
+            swap_margin: 0.01,
             solve_shape: true,
         }
     }
@@ -188,6 +191,8 @@ impl Clip<'_> {
         let errors = global::chain_errors(self.model, &r.view, &self.mattes[t]);
         let rest = self.model.rest_shape(shape);
         let score = |p: &Pose| self.global_score(&rest, p, t, &obs);
+        // Limbs do not swap between frames: a swap must win clearly.
+        let margin = self.opts.swap_margin * self.mattes[t].area() as f64;
         let mut pose = r.pose;
         let mut best = score(&pose);
         let start_score = best;
@@ -195,11 +200,11 @@ impl Clip<'_> {
             // Limbs that stay wrong get a particle search; a limb pair is always tested for
             // a crossing-over swap (alike in silhouette, told apart by the features).
             let (p, x) = if *e > self.opts.chain_threshold {
-                global::search_chain(&pose, c, self.opts.particles, t as u64, &score)
+                global::search_chain(&pose, c, self.opts.particles, t as u64, margin, &score)
             } else {
                 match global::swapped(&pose, c) {
                     Some(p) if !obs.is_empty() => {
-                        let x = score(&p);
+                        let x = score(&p) + margin;
                         (p, x)
                     }
                     _ => continue,
