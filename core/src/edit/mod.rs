@@ -161,13 +161,7 @@ pub fn constraints_for_frame(
     let src_uvz = render::project(camera, &src_posed);
     let dst_uvz = render::project(camera, &dst_posed);
     let [w, h] = camera.image_size();
-    let vis = render::rasterize(
-        &src_uvz,
-        &model.triangles,
-        w as usize,
-        h as usize,
-        render::min_depth(camera),
-    );
+    let vis = render::rasterize_view(camera, &src_uvz, &model.triangles);
     let to_ofx = |p: [f64; 3]| [p[0] as f32, (h as f64 - p[1]) as f32];
     let mut constraints = Constraints::default();
     let mut kept = Vec::new();

@@ -29,18 +29,17 @@ pub fn min_depth(camera: &Camera) -> f64 {
     }
 }
 
+/// Rasterise the model's triangles from vertices already projected by `camera`, over the
+/// camera's whole image.
+pub fn rasterize_view(camera: &Camera, uvz: &[[f64; 3]], triangles: &[[u32; 3]]) -> Visibility {
+    let [w, h] = camera.image_size();
+    rasterize(uvz, triangles, w as usize, h as usize, min_depth(camera))
+}
+
 /// Visibility of the body with pose Φ and shape Λ through a camera.
 pub fn visibility(model: &BodyModel, pose: &Pose, shape: &[f64], camera: &Camera) -> Visibility {
     let posed = model.pose(pose, shape);
-    let uvz = project(camera, &posed.vertices);
-    let [w, h] = camera.image_size();
-    rasterize(
-        &uvz,
-        &model.triangles,
-        w as usize,
-        h as usize,
-        min_depth(camera),
-    )
+    rasterize_view(camera, &project(camera, &posed.vertices), &model.triangles)
 }
 
 /// Binary silhouette (0 / 255 per pixel, rows top to bottom).

@@ -182,13 +182,7 @@ impl<'m> Scene<'m> {
         let mut posed = Vec::new();
         self.model.pose_rest(pose, &self.rest, &mut posed);
         let uvz = render::project(cam, &posed);
-        let vis = render::rasterize(
-            &uvz,
-            &self.model.triangles,
-            self.opts.width,
-            self.opts.height,
-            render::min_depth(cam),
-        );
+        let vis = render::rasterize_view(cam, &uvz, &self.model.triangles);
         let normals = vertex_normals(&posed, &self.model.triangles, self.orientation);
         let mut img = self.backgrounds[view].clone();
         for (i, px) in img.iter_mut().enumerate() {

@@ -71,13 +71,7 @@ pub fn model_view(model: &BodyModel, rest: &RestShape, pose: &Pose, cam: &Camera
     model.pose_rest(pose, rest, &mut posed);
     let uvz = render::project(cam, &posed);
     let [w, h] = cam.image_size();
-    let vis = render::rasterize(
-        &uvz,
-        &model.triangles,
-        w as usize,
-        h as usize,
-        render::min_depth(cam),
-    );
+    let vis = render::rasterize_view(cam, &uvz, &model.triangles);
     let contour = mask::contour(w as usize, h as usize, |i| vis.triangle[i] != NO_TRIANGLE);
     ModelView { vis, contour }
 }
