@@ -200,6 +200,22 @@ impl Pose {
         DOFS.iter().position(|d| d.name == name)
     }
 
+    /// Standing with the arms hanging (the rest mesh is an A-pose) and the legs closed a little.
+    pub fn standing() -> Pose {
+        let mut p = Pose::default();
+        for (d, v) in [
+            ("l_shoulder.z", -0.6),
+            ("r_shoulder.z", 0.6),
+            ("l_hip.z", -0.06),
+            ("r_hip.z", 0.06),
+            ("l_elbow", 0.15),
+            ("r_elbow", 0.15),
+        ] {
+            p.0[Pose::dof(d).expect("known DOF")] = v;
+        }
+        p
+    }
+
     /// The pose with every parameter inside its anatomical limits.
     pub fn clamped(&self) -> Pose {
         let mut p = *self;

@@ -86,20 +86,13 @@ impl MotionParams {
 
     /// The pose at time t (seconds).
     pub fn pose(&self, t: f64) -> Pose {
-        let mut p = Pose::default();
+        let mut p = Pose::standing();
         let mut set = |name: &str, v: f64| p.0[Pose::dof(name).expect("known DOF")] = v;
         let ph = TAU * t / self.period + self.phase;
         let a = self.amplitude;
         let (s, c) = (ph.sin(), ph.cos());
         let mut yaw = self.heading;
         let mut bob = 0.0;
-        // Arms hang (the rest pose is an A-pose) and the legs close a little.
-        set("l_shoulder.z", -0.6);
-        set("r_shoulder.z", 0.6);
-        set("l_hip.z", -0.06);
-        set("r_hip.z", 0.06);
-        set("l_elbow", 0.15);
-        set("r_elbow", 0.15);
         match self.motion {
             Motion::Walk | Motion::Jog => {
                 let jog = self.motion == Motion::Jog;

@@ -9,22 +9,6 @@ use super::mask::Mask;
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape};
 
-/// The standing pose the search starts from: arms hanging, legs together.
-pub fn standing() -> Pose {
-    let mut p = Pose::default();
-    for (d, v) in [
-        ("l_shoulder.z", -0.6),
-        ("r_shoulder.z", 0.6),
-        ("l_hip.z", -0.06),
-        ("r_hip.z", 0.06),
-        ("l_elbow", 0.15),
-        ("r_elbow", 0.15),
-    ] {
-        p.0[Pose::dof(d).expect("known DOF")] = v;
-    }
-    p
-}
-
 /// Bounding rows and columns and the centroid of a matte (pixels), or None when it is empty.
 pub fn matte_extent(m: &Mask) -> Option<([f64; 4], [f64; 2])> {
     let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
@@ -59,7 +43,7 @@ pub fn initialise(
     matte: &Mask,
 ) -> Option<(Camera, Vec<Pose>)> {
     let (bb, centroid) = matte_extent(matte)?;
-    let base = standing();
+    let base = Pose::standing();
     let posed = model.pose(&base, &[]);
     let (lo, hi) = posed
         .vertices
