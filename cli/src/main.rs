@@ -1,9 +1,13 @@
-//! `bodyreshape`: the command-line front end (model build and report; later batch, farm, demo
-//! and benchmarks).
+//! `bodyreshape`: the command-line front end — model build and report, synthetic footage,
+//! tracking, reshaping, evaluation, the demo and benchmarks.
 
 mod bench;
+mod demo_cmd;
+mod frames;
 mod model_cmd;
 mod picture;
+mod progress;
+mod reshape_cmd;
 mod synth_cmd;
 mod track_cmd;
 
@@ -31,6 +35,11 @@ enum Command {
     Synth(synth_cmd::SynthArgs),
     /// Track the body in a clip (frames + mattes) and write a track file.
     Track(track_cmd::TrackArgs),
+    /// Warp a frame sequence so the tracked body takes an edited shape (batch Body Reshape).
+    Reshape(reshape_cmd::ReshapeArgs),
+    /// The whole pipeline on the embedded default: synthetic clip → track → reshape with three
+    /// presets → pictures, summary and the OFX bundle.
+    Demo(demo_cmd::DemoArgs),
     /// Measure results.
     Eval {
         #[command(subcommand)]
@@ -47,6 +56,8 @@ fn main() {
         Command::Model { command } => model_cmd::run(command),
         Command::Synth(args) => synth_cmd::run(args),
         Command::Track(args) => track_cmd::run_track(args),
+        Command::Reshape(args) => reshape_cmd::run(args),
+        Command::Demo(args) => demo_cmd::run(args),
         Command::Eval { command } => track_cmd::run_eval(command),
         Command::Bench(b) => bench::run(&b),
     };

@@ -69,7 +69,7 @@ fn benches(c: &mut Criterion) {
     });
 
     #[cfg(feature = "gpu")]
-    match bodyreshape_core::warp::gpu::GpuWarper::new() {
+    match bodyreshape_core::warp::gpu::GpuWarper::new(true) {
         Ok(mut gpu) => {
             let name = format!("warp_gpu_grid_rgba_f32 [{}]", gpu.adapter_name());
             g.bench_function(&name, |b| {

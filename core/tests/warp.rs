@@ -652,7 +652,7 @@ mod gpu {
 
     /// The GPU, or `None` with a skip line; a failure when CI requires it.
     fn gpu() -> Option<GpuWarper> {
-        match GpuWarper::new() {
+        match GpuWarper::new(true) {
             Ok(g) => {
                 println!("GPU adapter: {}", g.adapter_name());
                 Some(g)

@@ -3,10 +3,12 @@
 use crate::ofx::{
     self, stat, sys, Depth, DoubleParam, Effect, Image, ParamSet, PropSet, RenderArgs,
 };
+use bodyreshape_core::edit::overlay::{draw_points, SOURCE_RGB, TARGET_RGB};
 use bodyreshape_core::edit::{constraint_vertices, constraints_for_frame, FrameEdit};
 use bodyreshape_core::model::{Attribute, BodyModel, Edit};
 use bodyreshape_core::trackfile::Track;
 use bodyreshape_core::warp::image::{ImageView, ImageViewMut, Sample};
+use bodyreshape_core::warp::protect::pin_background;
 use bodyreshape_core::warp::{self, Backend, Constraints, Mls, Quality, Rect, WarpParams, Warper};
 use openfx_sys as k;
 use std::path::{Path, PathBuf};
@@ -263,7 +265,7 @@ so silhouette edges follow the nearest body points (2 by default; Schaefer et al
         &params,
         BACKEND,
         "Backend",
-        "Auto uses the GPU when one is found, else the CPU.",
+        "Auto uses a hardware GPU when one is found, else the CPU; GPU also accepts a software Vulkan device.",
         &["Auto", "GPU", "CPU"],
     )?;
     ofx::define_bool(
@@ -491,7 +493,7 @@ impl Instance {
         let roi = in_args.get_doubles::<4>(k::kOfxImageEffectPropRegionOfInterest)?;
         let s = Settings::at(&effect.params()?, time)?;
         let need = match self.frame_edit(&s, time) {
-            Ok(Some(fe)) if !s.overlay => source_region(&warp_constraints(&fe, &s), &s, roi),
+            Ok(Some(fe)) if !s.overlay => source_region(&fe.warp_constraints(s.protect), &s, roi),
             _ => roi,
         };
         out_args.set_doubles(b"OfxImageClipPropRoI_Source\0", &need)?;
@@ -587,11 +589,11 @@ impl Instance {
             None => copy(&sv, &mut dv, window),
             Some(fe) if job.settings.overlay => {
                 copy(&sv, &mut dv, window);
-                draw_points(&mut dv, window, &fe.constraints.src, scale, [1.0, 0.0, 0.0]);
-                draw_points(&mut dv, window, &fe.constraints.dst, scale, [0.0, 1.0, 0.0]);
+                draw_points(&mut dv, window, &fe.constraints.src, scale, SOURCE_RGB);
+                draw_points(&mut dv, window, &fe.constraints.dst, scale, TARGET_RGB);
             }
             Some(fe) => {
-                let c = warp_constraints(fe, job.settings);
+                let c = fe.warp_constraints(job.settings.protect);
                 let params = warp_params(job.settings, scale);
                 self.warp(job.settings.backend, &params, &c, &sv, &mut dv, window)?;
                 if job.settings.protect {
@@ -643,14 +645,6 @@ struct Job<'a> {
     frame: Option<&'a FrameEdit>,
     args: &'a RenderArgs,
     mask: Option<&'a Image>,
-}
-
-fn warp_constraints(fe: &FrameEdit, s: &Settings) -> Constraints {
-    if s.protect {
-        fe.constraints.with_anchors(&fe.anchors)
-    } else {
-        fe.constraints.clone()
-    }
 }
 
 fn warp_params(s: &Settings, scale: [f32; 2]) -> WarpParams {
@@ -707,95 +701,6 @@ fn copy<T: Sample>(src: &ImageView<T>, dst: &mut ImageViewMut<T>, window: Rect) 
     }
 }
 
-/// Fade from the warped frame to the source outside the body's falloff box (see
-/// [`FrameEdit::falloff`]); beyond the feather the output is the source exactly.
-fn pin_background<T: Sample>(
-    src: &ImageView<T>,
-    dst: &mut ImageViewMut<T>,
-    window: Rect,
-    falloff: [f32; 5],
-    scale: [f32; 2],
-) {
-    let [x0, y0, x1, y1, feather] = falloff;
-    let c = src.components();
-    let sb = src.bounds();
-    for (y, row) in dst.rows_mut(window) {
-        let yc = (y as f32 + 0.5) / scale[1];
-        let dy = (y0 - yc).max(yc - y1).max(0.0);
-        for (i, px) in row.chunks_mut(c).enumerate() {
-            let x = window.x0 + i as i32;
-            let xc = (x as f32 + 0.5) / scale[0];
-            let d = (x0 - xc).max(xc - x1).max(0.0).hypot(dy);
-            if d <= 0.0 {
-                continue;
-            }
-            let t = (d / feather).min(1.0);
-            let keep = t * t * (3.0 - 2.0 * t);
-            let inside = x >= sb.x0 && x < sb.x1 && y >= sb.y0 && y < sb.y1;
-            for (ch, v) in px.iter_mut().enumerate() {
-                let s = if inside {
-                    src.row(y)[(x - sb.x0) as usize * c + ch].to_f32()
-                } else {
-                    0.0
-                };
-                *v = T::from_f32(if keep >= 1.0 {
-                    s
-                } else {
-                    v.to_f32() + (s - v.to_f32()) * keep
-                });
-            }
-        }
-    }
-}
-
-/// White level of a component type.
-fn one<T: Sample>() -> f32 {
-    match size_of::<T>() {
-        1 => 255.0,
-        2 => 65535.0,
-        _ => 1.0,
-    }
-}
-
-/// Fig. 6 overlay: a 3×3 px dot of `rgb` (0..1) at each point (full-resolution px).
-fn draw_points<T: Sample>(
-    dst: &mut ImageViewMut<T>,
-    window: Rect,
-    pts: &[[f32; 2]],
-    scale: [f32; 2],
-    rgb: [f32; 3],
-) {
-    let c = dst.components();
-    let w = one::<T>();
-    let centres: Vec<(i32, i32)> = pts
-        .iter()
-        .map(|p| {
-            (
-                (p[0] * scale[0]).floor() as i32,
-                (p[1] * scale[1]).floor() as i32,
-            )
-        })
-        .collect();
-    for (y, row) in dst.rows_mut(window) {
-        for &(px, py) in &centres {
-            if (py - y).abs() > 1 {
-                continue;
-            }
-            for x in (px - 1).max(window.x0)..=(px + 1).min(window.x1 - 1) {
-                let o = (x - window.x0) as usize * c;
-                let value = |ch: usize| match (c, ch) {
-                    (1, _) => w,
-                    (_, 3) => w,
-                    (_, ch) => rgb[ch] * w,
-                };
-                for ch in 0..c {
-                    row[o + ch] = T::from_f32(value(ch));
-                }
-            }
-        }
-    }
-}
-
 /// out = src + (out − src)·mix·mask, mask from the last component of the mask image.
 fn blend<T: Sample>(
     src: &ImageView<T>,
@@ -807,7 +712,7 @@ fn blend<T: Sample>(
 ) {
     let c = src.components();
     let sb = src.bounds();
-    let w = one::<T>();
+    let w = T::WHITE;
     for (y, row) in dst.rows_mut(window) {
         for (i, px) in row.chunks_mut(c).enumerate() {
             let x = window.x0 + i as i32;

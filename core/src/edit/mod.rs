@@ -17,6 +17,8 @@
 //! bottom-left of the full-resolution frame, y up (`x = u`, `y = H − v`, where the camera gives
 //! top-down pixels). The warp applies the render scale.
 
+pub mod overlay;
+
 use crate::camera::Camera;
 use crate::model::{BodyModel, Edit, Pose};
 use crate::render::{self, NO_TRIANGLE};
@@ -132,6 +134,17 @@ pub struct FrameEdit {
     /// the box and faded out over `feather` px beyond it, where the source is kept exactly:
     /// MLS displacements decay only as 1/d², so anchors alone leave sub-pixel drift far away.
     pub falloff: [f32; 5],
+}
+
+impl FrameEdit {
+    /// The constraints the warp gets: with the protection anchors when `protect` is on.
+    pub fn warp_constraints(&self, protect: bool) -> Constraints {
+        if protect {
+            self.constraints.with_anchors(&self.anchors)
+        } else {
+            self.constraints.clone()
+        }
+    }
 }
 
 /// Constraints for `frame` of `track` seen from `view` under `edit`, or `None` when the

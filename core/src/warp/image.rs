@@ -13,6 +13,8 @@ use super::{Rect, WarpError};
 pub trait Sample: Copy + Default + Send + Sync + 'static {
     /// The type is `f32` (sampled in place; integers go through an f32 copy).
     const FLOAT: bool = false;
+    /// Full intensity (white, opaque alpha) in the component's range.
+    const WHITE: f32;
     /// Component value as f32, unscaled.
     fn to_f32(self) -> f32;
     /// Nearest representable value (clamped and rounded half up for
@@ -21,6 +23,7 @@ pub trait Sample: Copy + Default + Send + Sync + 'static {
 }
 
 impl Sample for u8 {
+    const WHITE: f32 = 255.0;
     #[inline(always)]
     fn to_f32(self) -> f32 {
         self as f32
@@ -33,6 +36,7 @@ impl Sample for u8 {
 }
 
 impl Sample for u16 {
+    const WHITE: f32 = 65535.0;
     #[inline(always)]
     fn to_f32(self) -> f32 {
         self as f32
@@ -45,6 +49,7 @@ impl Sample for u16 {
 
 impl Sample for f32 {
     const FLOAT: bool = true;
+    const WHITE: f32 = 1.0;
     #[inline(always)]
     fn to_f32(self) -> f32 {
         self

@@ -423,10 +423,11 @@ fn render<S: Sample, T: Sample, const C: usize>(
 /// Which backend a [`Warper`] should use.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Backend {
-    /// GPU if an adapter is found, else CPU (with a log line).
+    /// A hardware GPU if one is found, else the CPU (with a log line): a software Vulkan
+    /// device such as lavapipe is slower than the CPU backend.
     #[default]
     Auto,
-    /// GPU or an error from [`Warper::new`].
+    /// Any Vulkan adapter, software ones included, or an error from [`Warper::new`].
     Gpu,
     /// CPU only.
     Cpu,
@@ -446,8 +447,8 @@ impl Warper {
         {
             let gpu = match backend {
                 Backend::Cpu => None,
-                Backend::Gpu => Some(gpu::GpuWarper::new()?),
-                Backend::Auto => match gpu::GpuWarper::new() {
+                Backend::Gpu => Some(gpu::GpuWarper::new(true)?),
+                Backend::Auto => match gpu::GpuWarper::new(false) {
                     Ok(g) => Some(g),
                     Err(e) => {
                         eprintln!("bodyreshape warp: {e}; using the CPU backend");

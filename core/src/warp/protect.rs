@@ -6,6 +6,7 @@
 //! coarse lattice over the rest of the background, and the frame border.
 //! Add them with [`super::Constraints::with_anchors`].
 
+use super::image::{ImageView, ImageViewMut, Sample};
 use super::Rect;
 
 /// Anchor layout, in full-resolution pixels.
@@ -135,4 +136,48 @@ pub fn anchors(body: &[[f32; 2]], p: &Protection) -> Vec<[f32; 2]> {
 
 fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
+}
+
+/// Fade from the warped output `dst` back to `src` outside a body's falloff box
+/// `[x0, y0, x1, y1, feather]` (full-resolution px, see `edit::FrameEdit::falloff`): the
+/// blend weight rises smoothly (smoothstep) over `feather` px beyond the box, and past it the
+/// output is the source exactly. MLS displacements decay only as 1/d², so anchors alone leave
+/// sub-pixel drift far from the body. `scale` is the render scale.
+pub fn pin_background<T: Sample>(
+    src: &ImageView<T>,
+    dst: &mut ImageViewMut<T>,
+    window: Rect,
+    falloff: [f32; 5],
+    scale: [f32; 2],
+) {
+    let [x0, y0, x1, y1, feather] = falloff;
+    let c = src.components();
+    let sb = src.bounds();
+    for (y, row) in dst.rows_mut(window) {
+        let yc = (y as f32 + 0.5) / scale[1];
+        let dy = (y0 - yc).max(yc - y1).max(0.0);
+        for (i, px) in row.chunks_mut(c).enumerate() {
+            let x = window.x0 + i as i32;
+            let xc = (x as f32 + 0.5) / scale[0];
+            let d = (x0 - xc).max(xc - x1).max(0.0).hypot(dy);
+            if d <= 0.0 {
+                continue;
+            }
+            let t = (d / feather).min(1.0);
+            let keep = t * t * (3.0 - 2.0 * t);
+            let inside = x >= sb.x0 && x < sb.x1 && y >= sb.y0 && y < sb.y1;
+            for (ch, v) in px.iter_mut().enumerate() {
+                let s = if inside {
+                    src.row(y)[(x - sb.x0) as usize * c + ch].to_f32()
+                } else {
+                    0.0
+                };
+                *v = T::from_f32(if keep >= 1.0 {
+                    s
+                } else {
+                    v.to_f32() + (s - v.to_f32()) * keep
+                });
+            }
+        }
+    }
 }

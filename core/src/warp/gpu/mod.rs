@@ -58,8 +58,9 @@ pub struct GpuWarper {
 }
 
 impl GpuWarper {
-    /// Open the first Vulkan adapter and build the pipelines.
-    pub fn new() -> Result<Self, WarpError> {
+    /// Open the first Vulkan adapter and build the pipelines. A software adapter (e.g. Mesa's
+    /// lavapipe) is refused unless `allow_software`: it is slower than the CPU backend.
+    pub fn new(allow_software: bool) -> Result<Self, WarpError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
             backends: wgpu::Backends::VULKAN,
             ..wgpu::InstanceDescriptor::new_without_display_handle()
@@ -69,6 +70,13 @@ impl GpuWarper {
             ..Default::default()
         }))
         .map_err(|e| WarpError::Gpu(format!("no GPU adapter: {e}")))?;
+        let info = adapter.get_info();
+        if info.device_type == wgpu::DeviceType::Cpu && !allow_software {
+            return Err(WarpError::Gpu(format!(
+                "only a software Vulkan device ({}) was found",
+                info.name
+            )));
+        }
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("bodyreshape-warp"),
