@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 /// Bundle directory name.
 pub const BUNDLE_NAME: &str = "BodyReshape.ofx.bundle";
 /// Plugin identifiers in the binary; each gets an icon named after it.
-pub const PLUGIN_IDS: &[&str] = &["org.bodyreshape.BodyReshape"];
+pub const PLUGIN_IDS: &[&str] = &["org.bodyreshape.BodyReshape", "org.bodyreshape.BodyTrack"];
 /// The OFX architecture directory for this platform.
 pub const ARCH_DIR: &str = "Linux-x86-64";
 /// Built library file name (cargo's cdylib output).
@@ -44,7 +44,7 @@ pub fn assemble(cdylib: &Path, model: &Path, out_dir: &Path) -> io::Result<PathB
     fs::copy(cdylib, bin.join("BodyReshape.ofx"))?;
     fs::copy(model, res.join("body-model.brm"))?;
     for id in PLUGIN_IDS {
-        icon()
+        icon(id)
             .save(res.join(format!("{id}.png")))
             .map_err(io::Error::other)?;
     }
@@ -105,9 +105,19 @@ fn info_plist() -> String {
     )
 }
 
-/// The 128×128 node icon, drawn in code: a body outline in green over a dark tile, with red
-/// arrows pointing outwards at the waist (a reshape).
-pub fn icon() -> image::RgbaImage {
+/// The 128×128 icon of node `id`, drawn in code: a body in green over a dark tile, with red
+/// arrows pointing outwards at the waist (Body Reshape) or red joint markers (Body Track).
+pub fn icon(id: &str) -> image::RgbaImage {
+    const JOINTS: [(f32, f32); 7] = [
+        (0.0, 24.0),
+        (0.0, 40.0),
+        (-16.0, 44.0),
+        (16.0, 44.0),
+        (0.0, 70.0),
+        (-9.0, 92.0),
+        (9.0, 92.0),
+    ];
+    let track = id.ends_with("BodyTrack");
     const N: u32 = 128;
     image::RgbaImage::from_fn(N, N, |x, y| {
         let (fx, fy) = (x as f32 - 64.0, y as f32);
@@ -120,10 +130,15 @@ pub fn icon() -> image::RgbaImage {
         };
         let body =
             head || (y >= 71 && fx.abs() < half && fx.abs() > 2.0) || (y < 71 && fx.abs() < half);
-        let arrow = (50..=58).contains(&y)
+        let joint = track
+            && JOINTS
+                .iter()
+                .any(|(jx, jy)| (fx - jx).abs() <= 3.0 && (fy - jy).abs() <= 3.0);
+        let arrow = !track
+            && (50..=58).contains(&y)
             && (40.0..=58.0).contains(&fx.abs())
             && (fy - 54.0).abs() <= (58.0 - fx.abs()).max(1.0) * 0.5;
-        if arrow {
+        if arrow || joint {
             image::Rgba([230, 50, 40, 255])
         } else if body {
             image::Rgba([60, 200, 90, 255])
@@ -159,8 +174,11 @@ mod tests {
                 .len(),
             fs::metadata(&model).unwrap().len()
         );
-        let icon = image::open(c.join("Resources/org.bodyreshape.BodyReshape.png")).unwrap();
-        assert_eq!((icon.width(), icon.height()), (128, 128));
+        for id in PLUGIN_IDS {
+            let icon = image::open(c.join(format!("Resources/{id}.png"))).unwrap();
+            assert_eq!((icon.width(), icon.height()), (128, 128));
+        }
+        assert_ne!(icon(PLUGIN_IDS[0]), icon(PLUGIN_IDS[1]));
         let inst = install(&b, &tmp.join("plugins")).unwrap();
         assert!(inst.join("Contents/Info.plist").is_file());
         fs::remove_dir_all(&tmp).unwrap();

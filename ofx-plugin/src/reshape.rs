@@ -1,26 +1,22 @@
 //! The Body Reshape node: warps each frame so the tracked actor takes the edited shape.
 
 use crate::ofx::{
-    self, stat, sys, Depth, DoubleParam, Effect, Image, ParamSet, PropSet, RenderArgs,
+    self, stat, sys, white, Depth, DoubleParam, Effect, Image, ParamSet, PropSet, RenderArgs,
 };
+use crate::shared::{self, TrackCache, TrackResult};
 use bodyreshape_core::edit::{constraint_vertices, constraints_for_frame, FrameEdit};
 use bodyreshape_core::model::{Attribute, BodyModel, Edit};
-use bodyreshape_core::trackfile::Track;
 use bodyreshape_core::warp::image::{ImageView, ImageViewMut, Sample};
 use bodyreshape_core::warp::{self, Backend, Constraints, Mls, Quality, Rect, WarpParams, Warper};
 use openfx_sys as k;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
-use std::time::SystemTime;
+use std::sync::{Mutex, OnceLock};
 
 /// Plugin identifier (reverse domain); also the icon's file name.
 pub const PLUGIN_ID: &std::ffi::CStr = c"org.bodyreshape.BodyReshape";
 /// Plugin version (major, minor).
 pub const VERSION: (u32, u32) = (1, 0);
-/// Body model file inside `Contents/Resources`.
-pub const MODEL_FILE: &str = "body-model.brm";
-
 /// The host-visible plugin record.
 pub static RECORD: sys::PluginRecord = sys::PluginRecord::new::<BodyReshape>(PLUGIN_ID, VERSION);
 
@@ -28,6 +24,7 @@ pub static RECORD: sys::PluginRecord = sys::PluginRecord::new::<BodyReshape>(PLU
 pub struct BodyReshape;
 
 impl sys::Node for BodyReshape {
+    const LABEL: &'static str = "Body Reshape";
     fn dispatch(
         action: &str,
         effect: Effect,
@@ -207,6 +204,7 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
         TRACK_FILE,
         "Track File",
         "The track file (.track) Body Track or bodyreshape track wrote for this clip (pose per frame and shape).",
+        true,
     )?;
     for a in Attribute::ALL {
         let (hard, soft) = attribute_range(a);
@@ -308,7 +306,8 @@ so silhouette edges follow the nearest body points (2 by default; Schaefer et al
     Ok(stat::OK)
 }
 
-fn clip_preferences(effect: Effect, out_args: &PropSet) -> ofx::Result<i32> {
+/// Output components and premultiplication follow the Source.
+pub(crate) fn clip_preferences(effect: Effect, out_args: &PropSet) -> ofx::Result<i32> {
     let src = effect
         .clip(k::kOfxImageEffectSimpleSourceClipName)?
         .props()?;
@@ -374,33 +373,26 @@ impl Settings {
 
 /// The model and its constraint subset, loaded once from the bundle's Resources.
 struct Shared {
-    model: BodyModel,
+    model: &'static BodyModel,
     vertices: Vec<u32>,
 }
 
-static SHARED: OnceLock<Result<Shared, String>> = OnceLock::new();
-
 fn shared(bundle: &Path) -> Result<&'static Shared, String> {
+    static SHARED: OnceLock<Result<Shared, String>> = OnceLock::new();
     SHARED
         .get_or_init(|| {
-            let path = bundle.join("Contents").join("Resources").join(MODEL_FILE);
-            let model = BodyModel::load(&path)
-                .map_err(|e| format!("cannot load the body model {}: {e}", path.display()))?;
-            let vertices = constraint_vertices(&model);
+            let model = shared::model(bundle)?;
+            let vertices = constraint_vertices(model);
             Ok(Shared { model, vertices })
         })
         .as_ref()
         .map_err(Clone::clone)
 }
 
-type TrackKey = (PathBuf, u64, SystemTime);
-/// A read track, or why it could not be read.
-type TrackResult = Arc<Result<Track, String>>;
-
 /// Per-instance state; every field is safe to share between render threads.
 struct Instance {
     shared: &'static Shared,
-    track: Mutex<Option<(TrackKey, TrackResult)>>,
+    track: TrackCache,
     gpu: Mutex<Option<(Backend, Warper)>>,
     message_posted: AtomicBool,
 }
@@ -411,7 +403,7 @@ impl Instance {
         let shared = shared(Path::new(&bundle)).map_err(ofx::Error::Msg)?;
         Ok(Instance {
             shared,
-            track: Mutex::new(None),
+            track: TrackCache::default(),
             gpu: Mutex::new(None),
             message_posted: AtomicBool::new(false),
         })
@@ -419,28 +411,7 @@ impl Instance {
 
     /// The track at `path`, read once per (path, size, mtime).
     fn track(&self, path: &Path) -> Result<TrackResult, String> {
-        if path.as_os_str().is_empty() {
-            return Err("no track file set: choose the file Body Track wrote for this clip".into());
-        }
-        let meta =
-            std::fs::metadata(path).map_err(|e| format!("track file {}: {e}", path.display()))?;
-        let key = (
-            path.to_path_buf(),
-            meta.len(),
-            meta.modified().unwrap_or(SystemTime::UNIX_EPOCH),
-        );
-        let mut cache = self.track.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((k, t)) = cache.as_ref() {
-            if *k == key {
-                return Ok(t.clone());
-            }
-        }
-        let t = Arc::new(
-            Track::read(path, Some(self.shared.model.hash()))
-                .map_err(|e| format!("track file {}: {e}", path.display())),
-        );
-        *cache = Some((key, t.clone()));
-        Ok(t)
+        self.track.get(self.shared.model, path)
     }
 
     /// Constraints for `time`, or None when the frame is outside the track.
@@ -448,7 +419,7 @@ impl Instance {
         let track = self.track(&s.track_file)?;
         let track = track.as_ref().as_ref().map_err(Clone::clone)?;
         constraints_for_frame(
-            &self.shared.model,
+            self.shared.model,
             &self.shared.vertices,
             track,
             time.round() as i64,
@@ -691,7 +662,8 @@ fn source_region(c: &Constraints, s: &Settings, roi: [f64; 4]) -> [f64; 4] {
     [b[0] - m, b[1] - m, b[2] + m, b[3] + m]
 }
 
-fn copy<T: Sample>(src: &ImageView<T>, dst: &mut ImageViewMut<T>, window: Rect) {
+/// Copy `src` into `window` of `dst` (transparent black outside the source).
+pub(crate) fn copy<T: Sample>(src: &ImageView<T>, dst: &mut ImageViewMut<T>, window: Rect) {
     let c = src.components();
     let sb = src.bounds();
     for (y, row) in dst.rows_mut(window) {
@@ -748,15 +720,6 @@ fn pin_background<T: Sample>(
     }
 }
 
-/// White level of a component type.
-fn one<T: Sample>() -> f32 {
-    match size_of::<T>() {
-        1 => 255.0,
-        2 => 65535.0,
-        _ => 1.0,
-    }
-}
-
 /// Fig. 6 overlay: a 3×3 px dot of `rgb` (0..1) at each point (full-resolution px).
 fn draw_points<T: Sample>(
     dst: &mut ImageViewMut<T>,
@@ -766,7 +729,7 @@ fn draw_points<T: Sample>(
     rgb: [f32; 3],
 ) {
     let c = dst.components();
-    let w = one::<T>();
+    let w = white::<T>();
     let centres: Vec<(i32, i32)> = pts
         .iter()
         .map(|p| {
@@ -807,7 +770,7 @@ fn blend<T: Sample>(
 ) {
     let c = src.components();
     let sb = src.bounds();
-    let w = one::<T>();
+    let w = white::<T>();
     for (y, row) in dst.rows_mut(window) {
         for (i, px) in row.chunks_mut(c).enumerate() {
             let x = window.x0 + i as i32;

@@ -4,7 +4,10 @@
 
 pub mod sys;
 
-pub use sys::{stat, Clip, Depth, Effect, Image, Param, ParamSet, PropSet};
+pub use sys::{
+    host_cpu_count, stat, Clip, Depth, Effect, HostBuffer, Image, Param, ParamSet, Progress,
+    PropSet,
+};
 
 use openfx_sys as ofx;
 use std::fmt;
@@ -128,18 +131,46 @@ pub fn define_int(
     Ok(p)
 }
 
-/// A file-path string parameter (not animated).
-pub fn define_file_path(params: &ParamSet, name: &str, label: &str, hint: &str) -> Result<PropSet> {
+/// A file-path string parameter (not animated): a file to open (`exists`, the host's file
+/// chooser wants an existing file) or to save.
+pub fn define_file_path(
+    params: &ParamSet,
+    name: &str,
+    label: &str,
+    hint: &str,
+    exists: bool,
+) -> Result<PropSet> {
     let p = params.define(ofx::kOfxParamTypeString, name)?;
     describe_param(&p, label, hint)?;
     p.set_names(
         ofx::kOfxParamPropStringMode,
         &[ofx::kOfxParamStringIsFilePath],
     )?;
-    p.set_int(ofx::kOfxParamPropStringFilePathExists, 0, 1)?;
+    p.set_int(ofx::kOfxParamPropStringFilePathExists, 0, exists as i32)?;
     p.set_int(ofx::kOfxParamPropAnimates, 0, 0)?;
     p.set_str(ofx::kOfxParamPropDefault, 0, "")?;
     Ok(p)
+}
+
+/// A push button; pressing it sends kOfxActionInstanceChanged with its name.
+pub fn define_button(params: &ParamSet, name: &str, label: &str, hint: &str) -> Result<PropSet> {
+    let p = params.define(ofx::kOfxParamTypePushButton, name)?;
+    describe_param(&p, label, hint)?;
+    Ok(p)
+}
+
+/// White level of a component type (the value of 1.0).
+pub fn white<T: bodyreshape_core::warp::image::Sample>() -> f32 {
+    match size_of::<T>() {
+        1 => 255.0,
+        2 => 65535.0,
+        _ => 1.0,
+    }
+}
+
+/// Is OFX name constant `name` (NUL-terminated) equal to `s`?
+pub fn is_name(name: &[u8], s: &str) -> bool {
+    &name[..name.len() - 1] == s.as_bytes()
 }
 
 /// Render arguments of `kOfxImageEffectActionRender`.

@@ -51,6 +51,10 @@ struct Suites {
     param: *const ofx::OfxParameterSuiteV1,
     message: *const ofx::OfxMessageSuiteV1,
     message2: *const ofx::OfxMessageSuiteV2,
+    progress: *const ofx::OfxProgressSuiteV1,
+    progress2: *const ofx::OfxProgressSuiteV2,
+    thread: *const ofx::OfxMultiThreadSuiteV1,
+    memory: *const ofx::OfxMemorySuiteV1,
 }
 
 // SAFETY: suites are immutable function tables, valid while the binary is loaded, and the
@@ -73,7 +77,8 @@ fn suites() -> Result<Suites> {
 }
 
 /// `kOfxActionLoad`: fetch the suites the plugin uses. Property, image effect and parameter
-/// suites are required; the message suites are optional (V2 preferred).
+/// suites are required; the message and progress suites (V2 preferred), the multithread and
+/// the memory suite are optional.
 pub fn load_suites() -> Result<()> {
     let host = HOST.lock().unwrap_or_else(|e| e.into_inner()).0;
     if host.is_null() {
@@ -101,6 +106,10 @@ pub fn load_suites() -> Result<()> {
         param: need(get(ofx::kOfxParameterSuite, 1), "parameter")?.cast(),
         message: get(ofx::kOfxMessageSuite, 1).cast(),
         message2: get(ofx::kOfxMessageSuite, 2).cast(),
+        progress: get(ofx::kOfxProgressSuite, 1).cast(),
+        progress2: get(ofx::kOfxProgressSuite, 2).cast(),
+        thread: get(ofx::kOfxMultiThreadSuite, 1).cast(),
+        memory: get(ofx::kOfxMemorySuite, 1).cast(),
     };
     *SUITES.lock().unwrap_or_else(|e| e.into_inner()) = Some(s);
     Ok(())
@@ -351,23 +360,59 @@ impl Effect {
 
     /// Post an error: a persistent message with the V2 message suite, else a V1 message.
     pub fn error_message(&self, text: &str) {
+        self.message(ofx::kOfxMessageError, true, text);
+    }
+
+    /// Post a warning the user has to see now (a dialog in Natron and Nuke), not persistent.
+    pub fn warning_message(&self, text: &str) {
+        self.message(ofx::kOfxMessageWarning, false, text);
+    }
+
+    fn message(&self, kind: &[u8], persistent: bool, text: &str) {
         let Ok(s) = suites() else { return };
         let Ok(text) = CString::new(text.replace('\0', " ")) else {
             return;
         };
-        let (kind, id, fmt) = (
-            cstr(ofx::kOfxMessageError).as_ptr(),
-            c"bodyreshape".as_ptr(),
-            c"%s".as_ptr(),
-        );
+        let (kind, id, fmt) = (cstr(kind).as_ptr(), c"bodyreshape".as_ptr(), c"%s".as_ptr());
         // SAFETY: message suites are optional and null-checked; the format "%s" consumes
         // exactly the one C-string argument passed.
         unsafe {
-            if let Some(f) = s.message2.as_ref().and_then(|m| m.setPersistentMessage) {
+            let v2 = s.message2.as_ref();
+            let persistent = v2
+                .and_then(|m| m.setPersistentMessage)
+                .filter(|_| persistent);
+            if let Some(f) = persistent {
                 f(self.0.cast(), kind, id, fmt, text.as_ptr());
-            } else if let Some(f) = s.message.as_ref().and_then(|m| m.message) {
+            } else if let Some(f) = v2
+                .and_then(|m| m.message)
+                .or_else(|| s.message.as_ref().and_then(|m| m.message))
+            {
                 f(self.0.cast(), kind, id, fmt, text.as_ptr());
             }
+        }
+    }
+
+    /// Start a host progress bar labelled `label` (progress suite, V2 preferred); it ends
+    /// when the returned [`Progress`] drops.
+    pub fn progress(&self, label: &str) -> Progress {
+        let started = suites().is_ok_and(|s| {
+            let Ok(label) = CString::new(label.replace('\0', " ")) else {
+                return false;
+            };
+            // SAFETY: optional suites, null-checked; our instance handle and a live string.
+            unsafe {
+                if let Some(f) = s.progress2.as_ref().and_then(|p| p.progressStart) {
+                    f(self.0.cast(), label.as_ptr(), c"bodyreshape".as_ptr()) == stat::OK
+                } else if let Some(f) = s.progress.as_ref().and_then(|p| p.progressStart) {
+                    f(self.0.cast(), label.as_ptr()) == stat::OK
+                } else {
+                    false
+                }
+            }
+        });
+        Progress {
+            effect: *self,
+            started,
         }
     }
 
@@ -379,6 +424,148 @@ impl Effect {
             if let Some(f) = s.message2.as_ref().and_then(|m| m.clearPersistentMessage) {
                 f(self.0.cast());
             }
+        }
+    }
+}
+
+/// A host progress bar (see [`Effect::progress`]). Without the suite, or when the host
+/// refused to start one, updates do nothing and never ask to abort.
+pub struct Progress {
+    effect: Effect,
+    started: bool,
+}
+
+impl Progress {
+    /// Report `fraction` (0..1) done. False when the user asked to stop: progressUpdate
+    /// returned kOfxStatReplyNo.
+    pub fn update(&self, fraction: f64) -> bool {
+        if !self.started {
+            return true;
+        }
+        let Ok(s) = suites() else { return true };
+        let h = self.effect.0.cast();
+        let f = fraction.clamp(0.0, 1.0);
+        // SAFETY: the bar was started on this instance; optional suites are null-checked.
+        let status = unsafe {
+            if let Some(u) = s.progress2.as_ref().and_then(|p| p.progressUpdate) {
+                u(h, f)
+            } else if let Some(u) = s.progress.as_ref().and_then(|p| p.progressUpdate) {
+                u(h, f)
+            } else {
+                stat::OK
+            }
+        };
+        status != stat::REPLY_NO
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        if !self.started {
+            return;
+        }
+        let Ok(s) = suites() else { return };
+        let h = self.effect.0.cast();
+        // SAFETY: ends the bar this value started, once.
+        unsafe {
+            if let Some(e) = s.progress2.as_ref().and_then(|p| p.progressEnd) {
+                e(h);
+            } else if let Some(e) = s.progress.as_ref().and_then(|p| p.progressEnd) {
+                e(h);
+            }
+        }
+    }
+}
+
+/// CPUs the host lets a plugin use (multithread suite, `multiThreadNumCPUs`: may be fewer
+/// than the machine has, the host keeping some for itself); None without the suite.
+pub fn host_cpu_count() -> Option<usize> {
+    let s = suites().ok()?;
+    // SAFETY: optional suite, null-checked.
+    let f = unsafe { s.thread.as_ref() }?.multiThreadNumCPUs?;
+    let mut n: std::ffi::c_uint = 0;
+    // SAFETY: host function writing to a live local.
+    (unsafe { f(&mut n) } == stat::OK && n > 0).then_some(n as usize)
+}
+
+/// A zeroed temporary byte buffer from the host's memory suite, so that the host accounts
+/// for and can manage large plugin allocations (OFX memory suite); from the Rust heap when
+/// the host has no memory suite. Freed on drop.
+pub struct HostBuffer {
+    ptr: *mut u8,
+    len: usize,
+    heap: Vec<u8>,
+}
+
+// SAFETY: the buffer is exclusively owned; host memory may be freed from any thread.
+unsafe impl Send for HostBuffer {}
+
+impl HostBuffer {
+    /// `len` zero bytes for `effect`'s instance.
+    pub fn zeroed(effect: Effect, len: usize) -> Result<HostBuffer> {
+        let alloc = suites()
+            .ok()
+            // SAFETY: optional suite, null-checked.
+            .and_then(|s| unsafe { s.memory.as_ref() })
+            .and_then(|m| m.memoryAlloc.zip(m.memoryFree));
+        let Some((alloc, _)) = alloc.filter(|_| len > 0) else {
+            return Ok(HostBuffer {
+                ptr: std::ptr::null_mut(),
+                len,
+                heap: vec![0; len],
+            });
+        };
+        let mut p: *mut c_void = std::ptr::null_mut();
+        // SAFETY: host allocation for our instance, result written to a live local.
+        let s = unsafe { alloc(effect.0.cast(), len, &mut p) };
+        if s != stat::OK || p.is_null() {
+            return Err(Error::Msg(format!(
+                "the host could not allocate {len} bytes (status {s})"
+            )));
+        }
+        // SAFETY: the host returned `len` writable bytes at `p`.
+        unsafe { std::ptr::write_bytes(p.cast::<u8>(), 0, len) };
+        Ok(HostBuffer {
+            ptr: p.cast(),
+            len,
+            heap: Vec::new(),
+        })
+    }
+
+    /// The bytes.
+    pub fn as_mut_slice(&mut self) -> &mut [u8] {
+        if self.ptr.is_null() {
+            &mut self.heap
+        } else {
+            // SAFETY: `len` bytes owned by this buffer until drop; `&mut self` is exclusive.
+            unsafe { std::slice::from_raw_parts_mut(self.ptr, self.len) }
+        }
+    }
+
+    /// The bytes, read-only.
+    pub fn as_slice(&self) -> &[u8] {
+        if self.ptr.is_null() {
+            &self.heap
+        } else {
+            // SAFETY: as in `as_mut_slice`, shared.
+            unsafe { std::slice::from_raw_parts(self.ptr, self.len) }
+        }
+    }
+}
+
+impl Drop for HostBuffer {
+    fn drop(&mut self) {
+        if self.ptr.is_null() {
+            return;
+        }
+        if let Some(free) = suites()
+            .ok()
+            // SAFETY: the suite that allocated the buffer, still loaded.
+            .and_then(|s| unsafe { s.memory.as_ref() })
+            .and_then(|m| m.memoryFree)
+        {
+            // SAFETY: frees the host allocation made in `zeroed`, once.
+            unsafe { free(self.ptr.cast()) };
         }
     }
 }
@@ -714,6 +901,8 @@ pub fn take_instance_data<T: Send + Sync + 'static>(effect: Effect) -> Result<()
 
 /// A node: its action handler, called with the action name and the handles.
 pub trait Node {
+    /// Node name that prefixes its error messages.
+    const LABEL: &'static str;
     /// Handle `action`; errors become `kOfxStatFailed` and a message.
     fn dispatch(
         action: &str,
@@ -782,14 +971,14 @@ unsafe extern "C" fn main_entry<N: Node>(
     match catch_unwind(AssertUnwindSafe(run)) {
         Ok(Ok(s)) => s,
         Ok(Err(Error::Status(_, s))) if s == stat::REPLY_DEFAULT => s,
-        Ok(Err(e)) => report(format!("Body Reshape: {e}")),
+        Ok(Err(e)) => report(format!("{}: {e}", N::LABEL)),
         Err(p) => {
             let what = p
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| p.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown".into());
-            report(format!("Body Reshape: internal error ({what})"))
+            report(format!("{}: internal error ({what})", N::LABEL))
         }
     }
 }

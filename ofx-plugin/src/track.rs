@@ -1,0 +1,474 @@
+//! The Body Track node: fits the body model to the actor in the clip when the user presses
+//! Track, and writes the track file Body Reshape reads. Renders the Source, or the fitted
+//! model's outline and joints over it for checking.
+
+mod frames;
+mod overlay;
+mod run;
+
+use crate::ofx::{self, is_name, stat, sys, Depth, Effect, Image, ParamSet, PropSet, RenderArgs};
+use crate::shared::{self, TrackCache};
+use bodyreshape_core::model::BodyModel;
+use bodyreshape_core::track::{TrackOptions, TrackerError};
+use bodyreshape_core::trackfile::Track;
+use bodyreshape_core::warp::image::Sample;
+use frames::MatteSource;
+use openfx_sys as k;
+use overlay::Marks;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Plugin identifier (reverse domain); also the icon's file name.
+pub const PLUGIN_ID: &std::ffi::CStr = c"org.bodyreshape.BodyTrack";
+/// Plugin version (major, minor).
+pub const VERSION: (u32, u32) = (1, 0);
+
+/// The host-visible plugin record.
+pub static RECORD: sys::PluginRecord = sys::PluginRecord::new::<BodyTrack>(PLUGIN_ID, VERSION);
+
+/// The node type.
+pub struct BodyTrack;
+
+impl sys::Node for BodyTrack {
+    const LABEL: &'static str = "Body Track";
+    fn dispatch(
+        action: &str,
+        effect: Effect,
+        in_args: PropSet,
+        out_args: PropSet,
+    ) -> ofx::Result<i32> {
+        dispatch(action, effect, in_args, out_args)
+    }
+}
+
+const DESCRIPTION: &str = "Tracks the actor's body: fits the body model's shape and its pose \
+in every frame to the actor's matte (alpha) and the image. Connect the footage to Source and, \
+in the General context, the actor's matte (a keyer or roto) to Matte; in the Filter context the \
+Source's alpha is the matte. Choose the Track File, press Track, then point Body Reshape at the \
+same file. Output 'Overlay' draws the tracked model's outline and joints over the Source.";
+
+/// Parameter script names.
+const TRACK_FILE: &str = "trackFile";
+const WHOLE_RANGE: &str = "wholeRange";
+const FIRST: &str = "firstFrame";
+const LAST: &str = "lastFrame";
+const KEYFRAMES: &str = "keyframes";
+const TRACK: &str = "track";
+const OUTPUT: &str = "output";
+/// The matte input of the General context; its alpha is the actor's silhouette.
+const MATTE_CLIP: &[u8] = b"Matte\0";
+
+/// Share of the progress bar for fetching the frames; the tracker gets the rest.
+const FETCH_SHARE: f64 = 0.1;
+
+fn dispatch(action: &str, effect: Effect, in_args: PropSet, out_args: PropSet) -> ofx::Result<i32> {
+    let is = |name: &[u8]| is_name(name, action);
+    if is(k::kOfxActionLoad) {
+        sys::load_suites()?;
+        Ok(stat::OK)
+    } else if is(k::kOfxActionUnload) {
+        sys::unload_suites();
+        Ok(stat::OK)
+    } else if is(k::kOfxActionDescribe) {
+        describe(effect)
+    } else if is(k::kOfxImageEffectActionDescribeInContext) {
+        describe_in_context(effect, &in_args)
+    } else if is(k::kOfxActionCreateInstance) {
+        let inst = Instance::new(effect)?;
+        sys::set_instance_data(effect, inst)?;
+        Ok(stat::OK)
+    } else if is(k::kOfxActionDestroyInstance) {
+        sys::take_instance_data::<Instance>(effect)?;
+        Ok(stat::OK)
+    } else if is(k::kOfxImageEffectActionRender) {
+        sys::with_instance_data(effect, |i: &Instance| i.render(effect, &in_args))
+    } else if is(k::kOfxImageEffectActionIsIdentity) {
+        sys::with_instance_data(effect, |i: &Instance| {
+            i.is_identity(effect, &in_args, &out_args)
+        })
+    } else if is(k::kOfxImageEffectActionGetRegionOfDefinition) {
+        let time = in_args.get_double(k::kOfxPropTime, 0)?;
+        let rod = effect
+            .clip(k::kOfxImageEffectSimpleSourceClipName)?
+            .region_of_definition(time)?;
+        out_args.set_doubles(k::kOfxImageEffectPropRegionOfDefinition, &rod)?;
+        Ok(stat::OK)
+    } else if is(k::kOfxImageEffectActionGetClipPreferences) {
+        crate::reshape::clip_preferences(effect, &out_args)
+    } else if is(k::kOfxActionInstanceChanged) {
+        sys::with_instance_data(effect, |i: &Instance| i.instance_changed(effect, &in_args))
+    } else {
+        ofx::reply_default()
+    }
+}
+
+fn describe(effect: Effect) -> ofx::Result<i32> {
+    let p = effect.props()?;
+    p.set_str(k::kOfxPropLabel, 0, "Body Track")?;
+    p.set_str(k::kOfxImageEffectPluginPropGrouping, 0, "Transform")?;
+    p.set_str(k::kOfxPropPluginDescription, 0, DESCRIPTION)?;
+    p.set_names(
+        k::kOfxImageEffectPropSupportedContexts,
+        &[
+            k::kOfxImageEffectContextFilter,
+            k::kOfxImageEffectContextGeneral,
+        ],
+    )?;
+    p.set_names(
+        k::kOfxImageEffectPropSupportedPixelDepths,
+        &[
+            k::kOfxBitDepthByte,
+            k::kOfxBitDepthShort,
+            k::kOfxBitDepthFloat,
+        ],
+    )?;
+    p.set_int(k::kOfxImageEffectPluginPropSingleInstance, 0, 0)?;
+    p.set_int(k::kOfxImageEffectPluginPropHostFrameThreading, 0, 0)?;
+    p.set_names(
+        k::kOfxImageEffectPluginRenderThreadSafety,
+        &[k::kOfxImageEffectRenderFullySafe],
+    )?;
+    p.set_int(k::kOfxImageEffectPropSupportsMultiResolution, 0, 1)?;
+    p.set_int(k::kOfxImageEffectPropSupportsTiles, 0, 1)?;
+    // Track fetches every frame of the range (OFX: images at other times need temporal
+    // clip access).
+    p.set_int(k::kOfxImageEffectPropTemporalClipAccess, 0, 1)?;
+    p.set_int(k::kOfxImageEffectPropSupportsMultipleClipDepths, 0, 1)?;
+    p.set_int(k::kOfxImageEffectPropSupportsMultipleClipPARs, 0, 0)?;
+    Ok(stat::OK)
+}
+
+fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
+    let general = is_name(
+        k::kOfxImageEffectContextGeneral,
+        &in_args.get_str(k::kOfxImageEffectPropContext, 0)?,
+    );
+    let comps: &[&[u8]] = &[
+        k::kOfxImageComponentRGBA,
+        k::kOfxImageComponentRGB,
+        k::kOfxImageComponentAlpha,
+    ];
+    for name in [
+        k::kOfxImageEffectSimpleSourceClipName.as_slice(),
+        k::kOfxImageEffectOutputClipName,
+    ] {
+        let c = effect.define_clip(name)?;
+        c.set_names(k::kOfxImageEffectPropSupportedComponents, comps)?;
+        c.set_int(k::kOfxImageEffectPropSupportsTiles, 0, 1)?;
+        c.set_int(k::kOfxImageEffectPropTemporalClipAccess, 0, 1)?;
+    }
+    if general {
+        let m = effect.define_clip(MATTE_CLIP)?;
+        m.set_names(
+            k::kOfxImageEffectPropSupportedComponents,
+            &[k::kOfxImageComponentAlpha, k::kOfxImageComponentRGBA],
+        )?;
+        m.set_int(k::kOfxImageClipPropOptional, 0, 0)?;
+        m.set_int(k::kOfxImageEffectPropSupportsTiles, 0, 1)?;
+        m.set_int(k::kOfxImageEffectPropTemporalClipAccess, 0, 1)?;
+    }
+    let params = effect.params()?;
+    ofx::define_file_path(
+        &params,
+        TRACK_FILE,
+        "Track File",
+        "Where Track writes the track file (.track, JSON): the body shape and a pose per frame. \
+         Body Reshape reads the same file.",
+        false,
+    )?;
+    ofx::define_bool(
+        &params,
+        WHOLE_RANGE,
+        "Whole Source Range",
+        "Track every frame of the Source clip. Off: track First Frame to Last Frame.",
+        true,
+    )?;
+    ofx::define_int(
+        &params,
+        FIRST,
+        "First Frame",
+        "First frame tracked when Whole Source Range is off.",
+        1,
+        (-100_000, 1_000_000),
+    )?;
+    ofx::define_int(
+        &params,
+        LAST,
+        "Last Frame",
+        "Last frame tracked when Whole Source Range is off.",
+        100,
+        (-100_000, 1_000_000),
+    )?;
+    ofx::define_int(
+        &params,
+        KEYFRAMES,
+        "Keyframes",
+        "Frames, spread over the range, on which the body shape is solved together with the pose \
+         (the paper uses about 20).",
+        20,
+        (1, 500),
+    )?;
+    ofx::define_button(
+        &params,
+        TRACK,
+        "Track",
+        "Track the frame range and write the track file. The previous file stays untouched if \
+         tracking fails or is cancelled.",
+    )?;
+    ofx::define_choice(
+        &params,
+        OUTPUT,
+        "Output",
+        "Source: the Source unchanged. Overlay: the tracked model's outline (yellow) and joints \
+         (red) from the track file over the Source.",
+        &["Source", "Overlay"],
+    )?;
+    Ok(stat::OK)
+}
+
+/// Per-instance state; render threads share it.
+struct Instance {
+    model: &'static BodyModel,
+    track: TrackCache,
+    message_posted: AtomicBool,
+}
+
+impl Instance {
+    fn new(effect: Effect) -> ofx::Result<Instance> {
+        let bundle = effect.props()?.get_str(k::kOfxPluginPropFilePath, 0)?;
+        Ok(Instance {
+            model: shared::model(Path::new(&bundle)).map_err(ofx::Error::Msg)?,
+            track: TrackCache::default(),
+            message_posted: AtomicBool::new(false),
+        })
+    }
+
+    fn overlay(params: &ParamSet, time: f64) -> ofx::Result<bool> {
+        Ok(params.get(OUTPUT)?.int_at(time)? == 1)
+    }
+
+    fn track_path(params: &ParamSet) -> ofx::Result<PathBuf> {
+        Ok(PathBuf::from(params.get(TRACK_FILE)?.string()?))
+    }
+
+    fn is_identity(
+        &self,
+        effect: Effect,
+        in_args: &PropSet,
+        out_args: &PropSet,
+    ) -> ofx::Result<i32> {
+        let time = in_args.get_double(k::kOfxPropTime, 0)?;
+        let params = effect.params()?;
+        // A track that cannot be read is not identity: the render reports it.
+        let identity = !Self::overlay(&params, time)?
+            || self
+                .track
+                .get(self.model, &Self::track_path(&params)?)
+                .is_ok_and(|t| {
+                    t.as_ref()
+                        .as_ref()
+                        .is_ok_and(|t| t.frame(time.round() as i64).is_none())
+                });
+        if !identity {
+            return ofx::reply_default();
+        }
+        out_args.set_str(k::kOfxPropName, 0, "Source")?;
+        out_args.set_double(k::kOfxPropTime, 0, time)?;
+        Ok(stat::OK)
+    }
+
+    fn render(&self, effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
+        let args = RenderArgs::read(in_args)?;
+        let params = effect.params()?;
+        let marks = if Self::overlay(&params, args.time)? {
+            let track = self
+                .track
+                .get(self.model, &Self::track_path(&params)?)
+                .and_then(|t| t.as_ref().clone());
+            match track {
+                Ok(t) => Marks::new(effect, self.model, &t, args.time.round() as i64)?,
+                Err(e) => {
+                    self.post(effect, &e);
+                    return Ok(stat::FAILED);
+                }
+            }
+        } else {
+            None
+        };
+        let src = effect
+            .clip(k::kOfxImageEffectSimpleSourceClipName)?
+            .image(args.time, None)?
+            .ok_or(ofx::Error::Msg("no source image".into()))?;
+        let mut dst = effect
+            .clip(k::kOfxImageEffectOutputClipName)?
+            .image(args.time, None)?
+            .ok_or(ofx::Error::Msg("no output image".into()))?;
+        if src.depth != dst.depth || src.components != dst.components {
+            return Err(ofx::Error::Msg("source and output formats differ".into()));
+        }
+        match src.depth {
+            Depth::U8 => draw::<u8>(&src, &mut dst, &args, marks.as_ref()),
+            Depth::U16 => draw::<u16>(&src, &mut dst, &args, marks.as_ref()),
+            Depth::F32 => draw::<f32>(&src, &mut dst, &args, marks.as_ref()),
+        }?;
+        self.clear_message(effect);
+        Ok(stat::OK)
+    }
+
+    fn instance_changed(&self, effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
+        let name = in_args.get_str(k::kOfxPropName, 0)?;
+        let time = in_args.get_double(k::kOfxPropTime, 0)?;
+        if name == TRACK {
+            self.clear_message(effect);
+            return match self.track_clip(effect, time) {
+                Ok(()) => Ok(stat::OK),
+                Err(e) => {
+                    self.post(effect, &e.to_string());
+                    Ok(stat::FAILED)
+                }
+            };
+        }
+        if name == TRACK_FILE || name == OUTPUT {
+            self.clear_message(effect);
+        }
+        Ok(stat::OK)
+    }
+
+    /// The Track button: fetch the frames, track, write the file atomically. Errors leave
+    /// the previous file untouched; so does a cancel, which the user is told about.
+    fn track_clip(&self, effect: Effect, time: f64) -> ofx::Result<()> {
+        let params = effect.params()?;
+        let path = Self::track_path(&params)?;
+        if path.as_os_str().is_empty() {
+            return Err(ofx::Error::Msg(
+                "no track file set: choose where Track writes it".into(),
+            ));
+        }
+        let source = effect.clip(k::kOfxImageEffectSimpleSourceClipName)?;
+        let src_props = source.props()?;
+        let (first, last) = if params.get(WHOLE_RANGE)?.int_at(time)? != 0 {
+            let r = src_props.get_doubles::<2>(k::kOfxImageEffectPropFrameRange)?;
+            (r[0].ceil() as i64, r[1].floor() as i64)
+        } else {
+            (
+                params.get(FIRST)?.int_at(time)? as i64,
+                params.get(LAST)?.int_at(time)? as i64,
+            )
+        };
+        if last < first {
+            return Err(ofx::Error::Msg(format!("empty frame range {first}–{last}")));
+        }
+        let frame_rate = src_props.get_double(k::kOfxImageEffectPropFrameRate, 0)?;
+        let general = is_name(
+            k::kOfxImageEffectContextGeneral,
+            &effect.props()?.get_str(k::kOfxImageEffectPropContext, 0)?,
+        );
+        let matte = if general {
+            let m = effect.clip(MATTE_CLIP)?;
+            if m.props()?.get_int(k::kOfxImageClipPropConnected, 0)? == 0 {
+                return Err(ofx::Error::Msg(
+                    "connect the actor's matte (a keyer or roto) to the Matte input".into(),
+                ));
+            }
+            MatteSource::Clip(m)
+        } else {
+            MatteSource::SourceAlpha
+        };
+        let keyframes = params.get(KEYFRAMES)?.int_at(time)?.max(1) as usize;
+        let bar = effect.progress(&format!("Body Track: frames {first}–{last}"));
+        let cancelled = || {
+            effect.warning_message(&format!(
+                "Body Track: tracking cancelled; {} was left unchanged.",
+                path.display()
+            ));
+            Ok(())
+        };
+        let Some((grays, mattes)) =
+            frames::fetch(source, &matte, (first, last), &bar, FETCH_SHARE)?
+        else {
+            return cancelled();
+        };
+        let run = run::Run {
+            model: self.model,
+            frames: &grays,
+            mattes: &mattes,
+            first_frame: first,
+            frame_rate,
+            options: TrackOptions {
+                keyframes,
+                ..TrackOptions::default()
+            },
+        };
+        let mut track = match run.run(&bar, FETCH_SHARE)? {
+            Ok(t) => t,
+            Err(TrackerError::Aborted) => return cancelled(),
+            Err(e) => return Err(ofx::Error::Msg(tracker_error(&e, first))),
+        };
+        keep_user_constraints(&mut track, self.model, &path);
+        track
+            .write(&path)
+            .map_err(|e| ofx::Error::Msg(format!("cannot write the track file: {e}")))?;
+        bar.update(1.0);
+        Ok(())
+    }
+
+    fn post(&self, effect: Effect, msg: &str) {
+        effect.error_message(&format!("Body Track: {msg}"));
+        self.message_posted.store(true, Ordering::SeqCst);
+    }
+
+    fn clear_message(&self, effect: Effect) {
+        if self.message_posted.swap(false, Ordering::SeqCst) {
+            effect.clear_message();
+        }
+    }
+}
+
+/// A tracker error with clip frame numbers (the tracker counts from 0).
+fn tracker_error(e: &TrackerError, first: i64) -> String {
+    match e {
+        TrackerError::EmptyMatte { index } => format!(
+            "frame {}: the matte is empty (no actor to track): check the Matte input's alpha",
+            first + *index as i64
+        ),
+        TrackerError::SizeMismatch { index } => format!(
+            "frame {}: the image or matte size differs from the first frame's",
+            first + *index as i64
+        ),
+        e => e.to_string(),
+    }
+}
+
+/// Pins and links are the user's: a re-track keeps those of the file it replaces that still
+/// fall in the new range (monocular: view 0).
+fn keep_user_constraints(track: &mut Track, model: &BodyModel, path: &Path) {
+    let Ok(old) = Track::read(path, Some(model.hash())) else {
+        return;
+    };
+    let range = track.first_frame..=track.last_frame;
+    track.pins = old
+        .pins
+        .into_iter()
+        .filter(|p| p.view == 0 && range.contains(&p.frame))
+        .collect();
+    track.links = old
+        .links
+        .into_iter()
+        .filter(|l| l.view == 0 && range.contains(&l.from_frame) && range.contains(&l.to_frame))
+        .collect();
+}
+
+fn draw<T: Sample>(
+    src: &Image,
+    dst: &mut Image,
+    args: &RenderArgs,
+    marks: Option<&Marks>,
+) -> ofx::Result<()> {
+    let sv = src.view::<T>()?;
+    let mut dv = dst.view_mut::<T>()?;
+    crate::reshape::copy(&sv, &mut dv, args.window);
+    if let Some(m) = marks {
+        m.draw(&mut dv, args.window, args.scale);
+    }
+    Ok(())
+}

@@ -1,0 +1,104 @@
+//! Running the tracker from kOfxActionInstanceChanged: on a rayon pool sized by the host's
+//! multithread suite, while the calling (host UI) thread drives the progress bar, since
+//! hosts expect progress suite calls from the thread that called the action. The tracker
+//! polls an abort flag the progress bar sets.
+
+use crate::ofx::{self, Progress};
+use bodyreshape_core::model::BodyModel;
+use bodyreshape_core::track::{self, image::Gray, mask::Mask, TrackOptions, TrackerError};
+use bodyreshape_core::trackfile::Track;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
+
+/// How often the progress bar is updated (and the abort button read).
+const POLL: Duration = Duration::from_millis(100);
+
+/// Share (start, length) of the tracker's run per stage of `core::track::track`.
+fn stage_span(stage: &str) -> Option<(f64, f64)> {
+    match stage {
+        "features" => Some((0.0, 0.1)),
+        "initial pass" => Some((0.1, 0.35)),
+        "keyframes" => Some((0.45, 0.2)),
+        "frames" => Some((0.65, 0.35)),
+        _ => None,
+    }
+}
+
+/// The clip tracked by `core::track::track`; the bar goes from `start` to 1.
+pub struct Run<'a> {
+    pub model: &'a BodyModel,
+    pub frames: &'a [Gray],
+    pub mattes: &'a [Mask],
+    pub first_frame: i64,
+    pub frame_rate: f64,
+    pub options: TrackOptions,
+}
+
+impl Run<'_> {
+    /// Track; `Err(TrackerError::Aborted)` when the user stopped it in the progress bar.
+    pub fn run(&self, bar: &Progress, start: f64) -> ofx::Result<Result<Track, TrackerError>> {
+        let threads = ofx::host_cpu_count()
+            .or_else(|| std::thread::available_parallelism().ok().map(|n| n.get()))
+            .unwrap_or(1);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| ofx::Error::Msg(format!("cannot start {threads} threads: {e}")))?;
+        // Fraction done as f64 bits: non-negative floats order like their bits.
+        let done = AtomicU64::new(0);
+        let stop = AtomicBool::new(false);
+        let progress = |stage: &str, d: usize, n: usize| {
+            if let Some((s, len)) = stage_span(stage) {
+                let f = s + len * d as f64 / n.max(1) as f64;
+                done.fetch_max(f.to_bits(), Ordering::Relaxed);
+            }
+            !stop.load(Ordering::Relaxed)
+        };
+        let (tx, rx) = mpsc::channel();
+        std::thread::scope(|scope| {
+            let worker = scope.spawn(move || {
+                let r = pool.install(|| {
+                    track::track(
+                        self.model,
+                        self.frames,
+                        self.mattes,
+                        self.first_frame,
+                        self.frame_rate,
+                        &self.options,
+                        &progress,
+                    )
+                });
+                let _ = tx.send(r.map(|(t, _)| t));
+            });
+            loop {
+                match rx.recv_timeout(POLL) {
+                    Ok(r) => return Ok(r),
+                    // Once the user said stop, wait for the tracker without asking again.
+                    Err(mpsc::RecvTimeoutError::Timeout) if !stop.load(Ordering::Relaxed) => {
+                        let f = f64::from_bits(done.load(Ordering::Relaxed));
+                        if !bar.update(start + (1.0 - start) * f) {
+                            stop.store(true, Ordering::Relaxed);
+                        }
+                    }
+                    Err(mpsc::RecvTimeoutError::Timeout) => {}
+                    Err(mpsc::RecvTimeoutError::Disconnected) => {
+                        // The worker panicked before sending: report its message.
+                        let why = worker
+                            .join()
+                            .err()
+                            .and_then(|p| {
+                                p.downcast_ref::<&str>()
+                                    .map(|s| s.to_string())
+                                    .or_else(|| p.downcast_ref::<String>().cloned())
+                            })
+                            .unwrap_or_else(|| "unknown".into());
+                        return Err(ofx::Error::Msg(format!(
+                            "internal error in the tracker ({why})"
+                        )));
+                    }
+                }
+            }
+        })
+    }
+}
