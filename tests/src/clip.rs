@@ -15,7 +15,7 @@ pub fn model() -> &'static BodyModel {
     })
 }
 
-/// A rendered clip with its true track on disk.
+/// A rendered clip (one view) with its true track on disk.
 pub struct Clip {
     pub width: usize,
     pub height: usize,
@@ -25,6 +25,8 @@ pub struct Clip {
     pub mask: Vec<Vec<u8>>,
     pub track: Track,
     pub track_path: PathBuf,
+    /// The track view (camera) these frames show.
+    pub view: usize,
 }
 
 /// Render `frames` frames of a `width`×`height` walk and write the track to a unique file.
@@ -35,24 +37,35 @@ pub fn clip(name: &str, width: usize, height: usize, frames: usize) -> Clip {
         height,
         ..SynthOptions::default()
     };
-    let scene = Scene::new(model(), &opts).expect("scene");
-    let (mut rgb, mut mask) = (Vec::new(), Vec::new());
-    for i in 0..frames {
-        let r = scene.render(i, 0);
-        rgb.push(r.rgb);
-        mask.push(r.mask);
-    }
+    views(name, &opts).swap_remove(0)
+}
+
+/// Every view of the synthetic scene `opts` (`opts.views` calibrated cameras), sharing one
+/// track file.
+pub fn views(name: &str, opts: &SynthOptions) -> Vec<Clip> {
+    let scene = Scene::new(model(), opts).expect("scene");
     let track = scene.track();
     let track_path = temp_dir().join(format!("{name}.brtrack"));
     track.write(&track_path).expect("write track");
-    Clip {
-        width,
-        height,
-        rgb,
-        mask,
-        track,
-        track_path,
-    }
+    (0..opts.views)
+        .map(|view| {
+            let (mut rgb, mut mask) = (Vec::new(), Vec::new());
+            for i in 0..opts.frames {
+                let r = scene.render(i, view);
+                rgb.push(r.rgb);
+                mask.push(r.mask);
+            }
+            Clip {
+                width: opts.width,
+                height: opts.height,
+                rgb,
+                mask,
+                track: track.clone(),
+                track_path: track_path.clone(),
+                view,
+            }
+        })
+        .collect()
 }
 
 /// A per-process scratch directory.
@@ -82,6 +95,22 @@ impl Clip {
                 if components == 4 {
                     img.set(x as i32, y as i32, 3, 1.0);
                 }
+            }
+        }
+        img.convert(depth)
+    }
+
+    /// Frame `i` as premultiplied RGBA whose alpha is the matte (a keyed plate).
+    pub fn keyed(&self, i: usize, depth: Depth) -> Img {
+        let mut img = self.image(i, Depth::F32, 4);
+        let m = self.image(i, Depth::F32, 1);
+        for y in 0..self.height as i32 {
+            for x in 0..self.width as i32 {
+                let a = m.get(x, y, 0);
+                for c in 0..3 {
+                    img.set(x, y, c, img.get(x, y, c) * a);
+                }
+                img.set(x, y, 3, a);
             }
         }
         img.convert(depth)

@@ -10,6 +10,7 @@
 //! registers, so this is exact for pointer and double arguments.
 
 pub mod props;
+pub mod suites;
 
 use openfx_sys as ofx;
 pub use props::{key, PropSet, Value};
@@ -18,6 +19,7 @@ use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 use std::thread::ThreadId;
+pub use suites::{ProgressCall, CPU_QUERIES, HOST_CPUS};
 
 #[cfg(not(all(target_arch = "x86_64", target_os = "linux")))]
 compile_error!("the offline OFX host relies on the x86-64 System V variadic calling convention");
@@ -28,8 +30,11 @@ pub mod stat {
     pub const FAILED: i32 = 1;
     pub const ERR_UNKNOWN: i32 = 3;
     pub const ERR_UNSUPPORTED: i32 = 5;
+    pub const ERR_EXISTS: i32 = 6;
+    pub const ERR_MEMORY: i32 = 8;
     pub const ERR_BAD_HANDLE: i32 = 9;
     pub const ERR_VALUE: i32 = 11;
+    pub const REPLY_NO: i32 = 13;
     pub const REPLY_DEFAULT: i32 = 14;
 }
 
@@ -189,11 +194,15 @@ impl Img {
     }
 }
 
-/// A clip: properties and the image each render thread currently provides.
+/// A clip: properties, the image each render thread currently provides, and the clip's
+/// frames (time, image) that clipGetImage returns at other times.
 #[derive(Default)]
 struct Clip {
     props: PropSet,
     images: Mutex<HashMap<ThreadId, (usize, usize)>>,
+    frames: Mutex<Vec<(f64, Box<Img>)>>,
+    /// The plugin declared kOfxImageEffectPropTemporalClipAccess.
+    temporal: bool,
     rod: Mutex<[f64; 4]>,
 }
 
@@ -222,6 +231,9 @@ struct Effect {
     persistent: Mutex<Option<String>>,
     /// Every message posted (V1 or V2).
     messages: Mutex<Vec<String>>,
+    progress: Mutex<suites::ProgressLog>,
+    /// Memory suite allocations made for this instance.
+    allocations: std::sync::atomic::AtomicUsize,
 }
 
 unsafe fn effect<'a>(h: ofx::OfxImageEffectHandle) -> &'a Effect {
@@ -286,19 +298,30 @@ unsafe extern "C" fn clip_get_property_set(
     *p = (*clip.cast::<Clip>()).props.handle();
     stat::OK
 }
+/// The image this thread's render provides; else, for a plugin with temporal clip access
+/// (OFX: needed to fetch images at other times, e.g. in instanceChanged), the clip's frame at
+/// `time`; kOfxStatFailed when there is none.
 unsafe extern "C" fn clip_get_image(
     clip: ofx::OfxImageClipHandle,
-    _time: f64,
+    time: f64,
     _region: *const ofx::OfxRectD,
     p: *mut ofx::OfxPropertySetHandle,
 ) -> ofx::OfxStatus {
     let c = &*clip.cast::<Clip>();
-    let imgs = c.images.lock().unwrap();
-    let Some(&(img, data)) = imgs.get(&std::thread::current().id()) else {
+    if let Some(&(img, data)) = c.images.lock().unwrap().get(&std::thread::current().id()) {
+        let img = &*(img as *const Img);
+        *p = Box::into_raw(Box::new(img.props(data))).cast();
+        return stat::OK;
+    }
+    if !c.temporal {
+        return stat::FAILED;
+    }
+    let frames = c.frames.lock().unwrap();
+    let Some((_, img)) = frames.iter().find(|(t, _)| *t == time) else {
         return stat::FAILED;
     };
-    let img = &*(img as *const Img);
-    *p = Box::into_raw(Box::new(img.props(data))).cast();
+    // Read-only for the plugin: the address stays valid while the clip holds the frame.
+    *p = Box::into_raw(Box::new(img.props(img.data.as_ptr() as usize))).cast();
     stat::OK
 }
 unsafe extern "C" fn clip_release_image(p: ofx::OfxPropertySetHandle) -> ofx::OfxStatus {
@@ -604,6 +627,12 @@ unsafe extern "C" fn fetch_suite(
         ("OfxParameterSuite", 1) => (param_suite() as *const ofx::OfxParameterSuiteV1).cast(),
         ("OfxMessageSuite", 1) => (m1 as *const ofx::OfxMessageSuiteV1).cast(),
         ("OfxMessageSuite", 2) if !no_v2_messages() => (m2 as *const ofx::OfxMessageSuiteV2).cast(),
+        ("OfxProgressSuite", 1) => (&suites::PROGRESS_V1 as *const ofx::OfxProgressSuiteV1).cast(),
+        ("OfxProgressSuite", 2) => (&suites::PROGRESS_V2 as *const ofx::OfxProgressSuiteV2).cast(),
+        ("OfxMultiThreadSuite", 1) => {
+            (&suites::MULTI_THREAD as *const ofx::OfxMultiThreadSuiteV1).cast()
+        }
+        ("OfxMemorySuite", 1) => (&suites::MEMORY as *const ofx::OfxMemorySuiteV1).cast(),
         _ => std::ptr::null(),
     }
 }
@@ -679,25 +708,56 @@ pub fn build_bundle() -> PathBuf {
     .expect("assemble bundle")
 }
 
-/// The plugin, loaded once per test process from the freshly built bundle.
+fn bundle_path() -> &'static Path {
+    static B: OnceLock<PathBuf> = OnceLock::new();
+    B.get_or_init(build_bundle)
+}
+
+/// The Body Reshape plugin, loaded once per test process from the freshly built bundle.
 pub fn plugin() -> &'static Plugin {
     static P: OnceLock<Plugin> = OnceLock::new();
-    P.get_or_init(|| Plugin::load(&build_bundle()))
+    P.get_or_init(|| Plugin::load(bundle_path(), "org.bodyreshape.BodyReshape"))
+}
+
+/// The Body Track plugin of the same bundle.
+pub fn track_plugin() -> &'static Plugin {
+    static P: OnceLock<Plugin> = OnceLock::new();
+    P.get_or_init(|| Plugin::load(bundle_path(), "org.bodyreshape.BodyTrack"))
+}
+
+/// Plugin identifiers in the bundle, in OfxGetPlugin order.
+pub fn plugin_ids() -> Vec<String> {
+    let so = bundle_path().join("Contents/Linux-x86-64/BodyReshape.ofx");
+    // SAFETY: loading our own plugin binary; records are static data.
+    unsafe {
+        let lib = libloading::Library::new(&so).expect("dlopen the bundle");
+        let n: libloading::Symbol<unsafe extern "C" fn() -> c_int> =
+            lib.get(b"OfxGetNumberOfPlugins").unwrap();
+        let get: libloading::Symbol<unsafe extern "C" fn(c_int) -> *mut ofx::OfxPlugin> =
+            lib.get(b"OfxGetPlugin").unwrap();
+        (0..n())
+            .map(|i| cs((*get(i)).pluginIdentifier).to_string())
+            .collect()
+    }
 }
 
 impl Plugin {
-    fn load(bundle: &Path) -> Plugin {
+    /// Load plugin `id` of the bundle: setHost, load, describe, describeInContext (Filter,
+    /// General).
+    fn load(bundle: &Path, id: &str) -> Plugin {
         let so = bundle.join("Contents/Linux-x86-64/BodyReshape.ofx");
         // SAFETY: loading our own plugin binary.
         let lib = unsafe { libloading::Library::new(&so) }.expect("dlopen the bundle");
-        let (n, record) = unsafe {
+        let record = unsafe {
             let n: libloading::Symbol<unsafe extern "C" fn() -> c_int> =
                 lib.get(b"OfxGetNumberOfPlugins").unwrap();
             let get: libloading::Symbol<unsafe extern "C" fn(c_int) -> *mut ofx::OfxPlugin> =
                 lib.get(b"OfxGetPlugin").unwrap();
-            (n(), get(0) as *const ofx::OfxPlugin)
+            (0..n())
+                .map(|i| get(i) as *const ofx::OfxPlugin)
+                .find(|&r| cs((*r).pluginIdentifier) == id)
+                .unwrap_or_else(|| panic!("no plugin {id} in the bundle"))
         };
-        assert_eq!(n, 1, "one plugin in the bundle");
         let host_props = Box::<PropSet>::default();
         host_props.set_str(ofx::kOfxPropName, "org.bodyreshape.testhost");
         host_props.set_str(ofx::kOfxPropLabel, "Body Reshape test host");
@@ -808,7 +868,8 @@ impl Plugin {
     }
 
     /// Create an instance in `ctx` whose clips carry images of `depth`/`components` with the
-    /// full-resolution frame `rod`; the mask clip (General) is connected if `mask`.
+    /// full-resolution frame `rod`; optional clips (Body Reshape's Mask) are connected if
+    /// `mask`, the others always.
     pub fn create(
         &'static self,
         ctx: Context,
@@ -824,15 +885,26 @@ impl Plugin {
         e.props.set_str(ofx::kOfxImageEffectPropContext, ctx.name());
         e.props
             .set(key(ofx::kOfxPropInstanceData), 0, Value::Ptr(0));
+        let temporal = self
+            .base
+            .props
+            .int("OfxImageEffectPropTemporalClipAccess", 0)
+            == Some(1);
         for (n, c) in d.clips.lock().unwrap().iter() {
             let ic = Box::new(Clip {
                 props: c.props.clone(),
+                temporal,
                 ..Clip::default()
             });
-            let connected = n != "Mask" || mask;
+            let optional = c.props.int("OfxImageClipPropOptional", 0) == Some(1);
+            let connected = !optional || mask;
             ic.props
                 .set_ints(ofx::kOfxImageClipPropConnected, &[connected as i32]);
-            let comps = if n == "Mask" { 1 } else { components };
+            let comps = if n == "Mask" || n == "Matte" {
+                1
+            } else {
+                components
+            };
             ic.props
                 .set_str(ofx::kOfxImageEffectPropComponents, comp_name(comps));
             ic.props
@@ -931,16 +1003,63 @@ impl Instance {
         *self.param(name).string.lock().unwrap() = CString::new(v).unwrap();
         self.instance_changed(name)
     }
-    /// kOfxActionInstanceChanged for a user edit of `name`.
+    /// kOfxActionInstanceChanged for a user edit of `name` at frame 1.
     pub fn instance_changed(&self, name: &str) -> i32 {
+        self.instance_changed_at(name, 1.0)
+    }
+    /// A user pressing push button `name` at `time`: kOfxActionInstanceChanged with
+    /// kOfxPropChangeReason = kOfxChangeUserEdited, as Natron and Nuke send it.
+    pub fn press(&self, name: &str, time: f64) -> i32 {
+        assert_eq!(self.param(name).kind, "OfxParamTypePushButton", "{name}");
+        self.instance_changed_at(name, time)
+    }
+    fn instance_changed_at(&self, name: &str, time: f64) -> i32 {
         let a = PropSet::default();
         a.set_str(ofx::kOfxPropType, "OfxTypeParameter");
         a.set_str(ofx::kOfxPropName, name);
         a.set_str(ofx::kOfxPropChangeReason, "OfxChangeUserEdited");
-        a.set_doubles(ofx::kOfxPropTime, &[1.0]);
+        a.set_doubles(ofx::kOfxPropTime, &[time]);
         a.set_doubles(ofx::kOfxImageEffectPropRenderScale, &[1.0, 1.0]);
         self.plugin
             .action("OfxActionInstanceChanged", self.handle(), Some(&a), None)
+    }
+
+    /// Give clip `clip` the frames `first, first + 1, …` (clipGetImage at those times), its
+    /// frame range and frame rate, as a host does for footage.
+    pub fn set_frames(&self, clip: &str, first: f64, rate: f64, frames: Vec<Img>) {
+        let clips = self.effect().clips.lock().unwrap();
+        let (_, c) = clips
+            .iter()
+            .find(|(n, _)| n == clip)
+            .unwrap_or_else(|| panic!("no clip {clip}"));
+        let last = first + frames.len() as f64 - 1.0;
+        c.props
+            .set_doubles(ofx::kOfxImageEffectPropFrameRange, &[first, last]);
+        c.props
+            .set_doubles(ofx::kOfxImageEffectPropFrameRate, &[rate]);
+        *c.frames.lock().unwrap() = frames
+            .into_iter()
+            .enumerate()
+            .map(|(i, f)| (first + i as f64, Box::new(f)))
+            .collect();
+    }
+
+    /// Progress suite calls so far, with the thread that made each.
+    pub fn progress_calls(&self) -> Vec<(ProgressCall, ThreadId)> {
+        self.effect().progress.lock().unwrap().calls.clone()
+    }
+    /// Answer "abort" (kOfxStatReplyNo) from the `n`th progress update on.
+    pub fn abort_progress_after(&self, n: usize) {
+        self.effect().progress.lock().unwrap().abort_after = Some(n);
+    }
+    /// Memory suite allocations made for this instance: (all so far, not yet freed).
+    pub fn host_allocations(&self) -> (usize, usize) {
+        (
+            self.effect()
+                .allocations
+                .load(std::sync::atomic::Ordering::SeqCst),
+            suites::live_allocations(self.e),
+        )
     }
 
     /// Current persistent message.

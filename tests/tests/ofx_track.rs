@@ -1,0 +1,328 @@
+//! The Body Track node through the real OFX ABI: the offline host loads the built bundle,
+//! gives it a synthetic clip at every frame time, presses Track and reads the track file.
+
+use bodyreshape_core::eval;
+use bodyreshape_core::trackfile::Track;
+use bodyreshape_tests::clip::{self, Clip};
+use bodyreshape_tests::host::{
+    plugin_ids, stat, track_plugin, Context, Depth, Img, Instance, ProgressCall, CPU_QUERIES,
+};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::OnceLock;
+
+const FRAMES: usize = 10;
+
+/// 320×180, 10 frames (numbered 1..=10), exact mattes.
+fn walk() -> &'static Clip {
+    static C: OnceLock<Clip> = OnceLock::new();
+    C.get_or_init(|| clip::clip("track-walk", 320, 180, FRAMES))
+}
+
+fn out_path(name: &str) -> PathBuf {
+    let d = clip::temp_dir().join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    d.join("clip.track")
+}
+
+/// A General-context instance with Source (RGB 8-bit) and Matte (alpha 8-bit) frames.
+fn general(c: &Clip, path: &Path) -> Instance {
+    let i = track_plugin()
+        .create(Context::General, Depth::U8, 3, c.rod(), false)
+        .expect("createInstance");
+    let src = (0..FRAMES).map(|f| c.image(f, Depth::U8, 3)).collect();
+    let matte = (0..FRAMES).map(|f| c.image(f, Depth::U8, 1)).collect();
+    i.set_frames("Source", 1.0, 25.0, src);
+    i.set_frames("Matte", 1.0, 25.0, matte);
+    assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
+    i
+}
+
+fn iou(c: &Clip, t: &Track) -> eval::TrackEval {
+    let matte = |f: i64| c.mask.get((f - 1) as usize).cloned();
+    eval::evaluate(clip::model(), t, Some(&c.track), &matte, 0)
+}
+
+fn no_temp_files(dir: &Path) {
+    let left: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left: {left:?}");
+}
+
+#[test]
+fn describes_the_node_in_both_contexts() {
+    assert_eq!(
+        plugin_ids(),
+        ["org.bodyreshape.BodyReshape", "org.bodyreshape.BodyTrack"]
+    );
+    let p = track_plugin();
+    assert_eq!(p.id(), "org.bodyreshape.BodyTrack");
+    assert_eq!(p.version(), (1, 0));
+    let d = p.descriptor();
+    assert_eq!(d.str("OfxPropLabel", 0).as_deref(), Some("Body Track"));
+    assert_eq!(
+        d.str("OfxImageEffectPluginPropGrouping", 0).as_deref(),
+        Some("Transform")
+    );
+    assert_eq!(
+        d.strs("OfxImageEffectPropSupportedContexts"),
+        [
+            "OfxImageEffectContextFilter",
+            "OfxImageEffectContextGeneral"
+        ]
+    );
+    assert_eq!(
+        d.strs("OfxImageEffectPropSupportedPixelDepths"),
+        ["OfxBitDepthByte", "OfxBitDepthShort", "OfxBitDepthFloat"]
+    );
+    assert_eq!(d.int("OfxImageEffectPropTemporalClipAccess", 0), Some(1));
+    assert_eq!(p.clip_names(Context::Filter), ["Source", "Output"]);
+    assert_eq!(
+        p.clip_names(Context::General),
+        ["Source", "Output", "Matte"]
+    );
+    for ctx in [Context::Filter, Context::General] {
+        let file = p.param_props(ctx, "trackFile").unwrap();
+        assert_eq!(
+            file.str("OfxParamPropStringMode", 0).as_deref(),
+            Some("OfxParamStringIsFilePath")
+        );
+        assert_eq!(
+            file.int("OfxParamPropStringFilePathExists", 0),
+            Some(0),
+            "a file to save"
+        );
+        let whole = p.param_props(ctx, "wholeRange").unwrap();
+        assert_eq!(whole.int("OfxParamPropDefault", 0), Some(1));
+        for (n, def) in [("firstFrame", 1), ("lastFrame", 100), ("keyframes", 20)] {
+            let prm = p.param_props(ctx, n).unwrap();
+            assert_eq!(
+                prm.str("OfxParamPropType", 0).as_deref(),
+                Some("OfxParamTypeInteger")
+            );
+            assert_eq!(prm.int("OfxParamPropDefault", 0), Some(def), "{n}");
+        }
+        let button = p.param_props(ctx, "track").unwrap();
+        assert_eq!(
+            button.str("OfxParamPropType", 0).as_deref(),
+            Some("OfxParamTypePushButton")
+        );
+        assert_eq!(button.str("OfxPropLabel", 0).as_deref(), Some("Track"));
+        let out = p.param_props(ctx, "output").unwrap();
+        assert_eq!(out.strs("OfxParamPropChoiceOption"), ["Source", "Overlay"]);
+        assert_eq!(out.int("OfxParamPropDefault", 0), Some(0));
+    }
+    let matte = p.param_props(Context::General, "trackFile");
+    assert!(matte.is_some());
+    let icon = p
+        .bundle
+        .join("Contents/Resources/org.bodyreshape.BodyTrack.png");
+    assert!(icon.is_file(), "{}", icon.display());
+}
+
+#[test]
+fn track_button_writes_a_track_that_fits_the_mattes() {
+    let c = walk();
+    let path = out_path("fits");
+    let i = general(c, &path);
+    let queries = CPU_QUERIES.load(Ordering::SeqCst);
+    let t0 = std::time::Instant::now();
+    assert_eq!(i.press("track", 1.0), stat::OK, "{:?}", i.messages());
+    let secs = t0.elapsed().as_secs_f64();
+    assert_eq!(i.persistent_message(), None);
+    let t = Track::read(&path, Some(clip::model().hash())).expect("track file reads back");
+    assert_eq!((t.first_frame, t.last_frame), (1, FRAMES as i64));
+    assert_eq!(t.frames.len(), FRAMES);
+    assert_eq!(t.frame_rate, 25.0);
+    let e = iou(c, &t);
+    println!(
+        "Body Track, {FRAMES} frames 320×180: {secs:.1} s; IoU vs mattes mean {:.3} min {:.3}; \
+         joint error {:.2} % of height",
+        e.mean_iou,
+        e.min_iou,
+        e.joint_mean_pct_height.unwrap()
+    );
+    assert!(e.mean_iou >= 0.83, "mean IoU {}", e.mean_iou);
+    assert!(e.min_iou >= 0.75, "min IoU {}", e.min_iou);
+    no_temp_files(path.parent().unwrap());
+    // The host's progress bar: started once, updated with rising fractions up to 1, ended,
+    // all from the thread that sent instanceChanged.
+    let calls = i.progress_calls();
+    let me = std::thread::current().id();
+    assert!(calls.iter().all(|(_, t)| *t == me), "progress off-thread");
+    assert!(matches!(calls.first(), Some((ProgressCall::Start(_), _))));
+    assert_eq!(calls.last().map(|c| &c.0), Some(&ProgressCall::End));
+    let updates: Vec<f64> = calls
+        .iter()
+        .filter_map(|(c, _)| match c {
+            ProgressCall::Update(f) => Some(*f),
+            _ => None,
+        })
+        .collect();
+    assert!(updates.len() > FRAMES, "{} updates", updates.len());
+    assert!(updates.windows(2).all(|w| w[0] <= w[1]), "{updates:?}");
+    assert_eq!(updates.last(), Some(&1.0));
+    assert!(
+        CPU_QUERIES.load(Ordering::SeqCst) > queries,
+        "the thread pool is sized by the multithread suite"
+    );
+}
+
+#[test]
+fn cancelling_leaves_the_previous_track_file_untouched() {
+    let c = walk();
+    let path = out_path("cancel");
+    std::fs::copy(&c.track_path, &path).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    // Filter context: the Source's alpha is the matte.
+    let i = track_plugin()
+        .create(Context::Filter, Depth::F32, 4, c.rod(), false)
+        .expect("createInstance");
+    let frames = (0..FRAMES).map(|f| c.keyed(f, Depth::F32)).collect();
+    i.set_frames("Source", 1.0, 25.0, frames);
+    assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
+    i.abort_progress_after(FRAMES + 2);
+    assert_eq!(i.press("track", 1.0), stat::OK);
+    assert_eq!(std::fs::read(&path).unwrap(), before, "file changed");
+    no_temp_files(path.parent().unwrap());
+    let m = i.messages();
+    assert!(
+        m.iter()
+            .any(|m| m.contains("cancelled") && m.contains(path.to_str().unwrap())),
+        "{m:?}"
+    );
+    let calls = i.progress_calls();
+    assert_eq!(calls.last().map(|c| &c.0), Some(&ProgressCall::End));
+    let updates = calls
+        .iter()
+        .filter(|(c, _)| matches!(c, ProgressCall::Update(_)))
+        .count();
+    assert_eq!(updates, FRAMES + 2, "stopped at the first refused update");
+}
+
+#[test]
+fn bad_mattes_and_inputs_fail_with_a_message() {
+    let c = walk();
+    let path = out_path("bad");
+    let i = general(c, &path);
+    // Frames 2..=4 only; frame 3's matte is empty.
+    i.set_int("wholeRange", 0);
+    i.set_int("firstFrame", 2);
+    i.set_int("lastFrame", 4);
+    let mut mattes: Vec<Img> = (0..FRAMES).map(|f| c.image(f, Depth::U8, 1)).collect();
+    mattes[2] = Img::new(Depth::U8, 1, [0, 0, c.width as i32, c.height as i32]);
+    i.set_frames("Matte", 1.0, 25.0, mattes);
+    assert_eq!(i.press("track", 1.0), stat::FAILED);
+    let m = i.persistent_message().expect("a persistent message");
+    assert!(m.contains("frame 3") && m.contains("matte is empty"), "{m}");
+    assert!(!path.exists(), "no track file written");
+    assert_eq!(
+        i.progress_calls().last().map(|c| &c.0),
+        Some(&ProgressCall::End),
+        "the progress bar is closed on failure"
+    );
+    // A range beyond the clip: the host has no image there.
+    i.set_int("lastFrame", 40);
+    assert_eq!(i.press("track", 1.0), stat::FAILED);
+    let m = i.persistent_message().unwrap();
+    assert!(m.contains("no Source image at frame 11"), "{m}");
+    // Filter context with an RGB Source: nothing to use as the matte.
+    let f = track_plugin()
+        .create(Context::Filter, Depth::U8, 3, c.rod(), false)
+        .unwrap();
+    f.set_frames(
+        "Source",
+        1.0,
+        25.0,
+        (0..2).map(|k| c.image(k, Depth::U8, 3)).collect(),
+    );
+    f.set_string("trackFile", path.to_str().unwrap());
+    assert_eq!(f.press("track", 1.0), stat::FAILED);
+    let m = f.persistent_message().unwrap();
+    assert!(m.contains("no alpha"), "{m}");
+    // No track file set.
+    f.set_string("trackFile", "");
+    assert_eq!(f.press("track", 1.0), stat::FAILED);
+    assert!(f
+        .persistent_message()
+        .unwrap()
+        .contains("no track file set"));
+}
+
+/// Distance (pixels, chessboard) from (x, y) to the nearest matte pixel of `m`, up to `r`.
+fn near_matte(m: &Img, x: i32, y: i32, r: i32) -> bool {
+    (y - r..=y + r).any(|yy| {
+        (x - r..=x + r).any(|xx| {
+            xx >= 0 && yy >= 0 && xx < m.bounds[2] && yy < m.bounds[3] && m.get(xx, yy, 0) > 0.5
+        })
+    })
+}
+
+#[test]
+fn overlay_draws_the_model_only_near_the_body() {
+    let c = walk();
+    let i = track_plugin()
+        .create(Context::Filter, Depth::F32, 4, c.rod(), false)
+        .unwrap();
+    assert_eq!(
+        i.set_string("trackFile", c.track_path.to_str().unwrap()),
+        stat::OK
+    );
+    let w = c.window(1.0);
+    assert_eq!(
+        i.is_identity(1.0, 1.0, w),
+        Some(("Source".into(), 1.0)),
+        "Source mode passes through"
+    );
+    i.set_int("output", 1);
+    assert_eq!(i.is_identity(1.0, 1.0, w), None);
+    assert_eq!(
+        i.is_identity(40.0, 1.0, w),
+        Some(("Source".into(), 40.0)),
+        "outside the track"
+    );
+    for (frame, scale) in [(0usize, 1.0), (5, 1.0), (3, 0.5)] {
+        let full = c.image(frame, Depth::F32, 4);
+        let src = if scale == 1.0 {
+            full
+        } else {
+            clip::half(&full)
+        };
+        let win = c.window(scale);
+        let mut out = Img::new(Depth::F32, 4, win);
+        let s = i.render(frame as f64 + 1.0, scale, win, &src, None, &mut out);
+        assert_eq!(s, stat::OK, "{:?}", i.messages());
+        let matte = c.image(frame, Depth::F32, 1);
+        let (mut changed, mut far) = (0, 0);
+        for y in win[1]..win[3] {
+            for x in win[0]..win[2] {
+                if (0..4).any(|ch| out.get(x, y, ch) != src.get(x, y, ch)) {
+                    changed += 1;
+                    let (fx, fy) = ((x as f64 / scale) as i32, (y as f64 / scale) as i32);
+                    far += !near_matte(&matte, fx, fy, 3) as usize;
+                }
+            }
+        }
+        println!(
+            "overlay frame {} scale {scale}: {changed} px drawn, {far} far from the body",
+            frame + 1
+        );
+        assert!(changed > 100, "the outline is drawn: {changed} px");
+        assert_eq!(far, 0, "drawn away from the body");
+    }
+    let (allocs, live) = i.host_allocations();
+    assert!(allocs >= 3, "overlay buffers come from the memory suite");
+    assert_eq!(live, 0, "and are freed");
+    // An unreadable track file in overlay mode fails with a persistent message.
+    i.set_string("trackFile", "/nonexistent/clip.track");
+    let mut out = Img::new(Depth::F32, 4, w);
+    let s = i.render(1.0, 1.0, w, &c.image(0, Depth::F32, 4), None, &mut out);
+    assert_eq!(s, stat::FAILED);
+    assert!(i
+        .persistent_message()
+        .unwrap()
+        .contains("/nonexistent/clip.track"));
+}
