@@ -1,9 +1,9 @@
-//! 1000 createInstance/destroyInstance cycles through the real ABI must not grow the
+//! 1000 createInstance/destroyInstance cycles of both nodes through the real ABI must not grow the
 //! process's memory. Its own test binary, so no other test allocates meanwhile. For a
 //! precise check run it under valgrind (see README).
 
 use bodyreshape_tests::clip;
-use bodyreshape_tests::host::{plugin, stat, Context, Depth};
+use bodyreshape_tests::host::{plugin, stat, track_plugin, Context, Depth};
 
 fn rss_kib() -> u64 {
     let s = std::fs::read_to_string("/proc/self/status").unwrap();
@@ -26,6 +26,15 @@ fn create_destroy_cycles_do_not_grow_memory() {
         );
         i.set_double("waist_girth", 5.0);
         assert!(i.is_identity(40.0, 1.0, c.window(1.0)).is_some());
+        let t = track_plugin()
+            .create(Context::General, Depth::F32, 4, c.rod(), false)
+            .expect("createInstance");
+        assert_eq!(
+            t.set_string("trackFile", c.track_path.to_str().unwrap()),
+            stat::OK
+        );
+        t.set_int("output", 1);
+        assert!(t.is_identity(40.0, 1.0, c.window(1.0)).is_some());
     };
     for _ in 0..50 {
         cycle();

@@ -4,6 +4,7 @@
 use bodyreshape_core::edit::{constraint_vertices, constraints_for_frame, posed_pair};
 use bodyreshape_core::model::{Attribute, Edit};
 use bodyreshape_core::render;
+use bodyreshape_core::synth::SynthOptions;
 use bodyreshape_tests::clip::{self, half, max_diff, Clip};
 use bodyreshape_tests::host::{plugin, stat, Context, Depth, Img, Instance};
 use std::sync::OnceLock;
@@ -178,20 +179,14 @@ fn run(img: &Img, x: i32, y: i32) -> (i32, i32) {
     (l, r + 1)
 }
 
-#[test]
-fn waist_edit_widens_the_silhouette_by_the_projected_amount() {
-    let c = clip::clip("waist", 640, 360, 1);
-    let i = instance(&c, Depth::F32, 1);
-    i.set_double("waist_girth", 20.0);
-    let src = c.image(0, Depth::F32, 1);
-    let out = render(&i, &c, 0, &src, 1.0);
-    // Projected amount: silhouettes of the tracked and edited bodies at the waist row (the
-    // spine joint), torso run through the spine joint's column.
+/// Waist widths (px) of the matte `src`, the render `out` and the silhouettes of the tracked
+/// and edited bodies seen by `c`'s camera: (before, measured widening, projected widening).
+/// The waist is the rows round the spine joint, the torso run through its column.
+fn waist_widening(c: &Clip, edit: &Edit, src: &Img, out: &Img) -> (f64, f64, f64) {
     let m = clip::model();
     let ft = c.track.frame(1).unwrap();
-    let edit = Edit::single(Attribute::WaistGirth, 20.0);
-    let (tracked, edited) = posed_pair(m, &c.track.shape, &ft.pose, &edit);
-    let cam = &c.track.views[0];
+    let (tracked, edited) = posed_pair(m, &c.track.shape, &ft.pose, edit);
+    let cam = &c.track.views[c.view];
     let joint =
         m.pose(&ft.pose, &c.track.shape).joints[bodyreshape_core::model::skeleton::joint::SPINE];
     let [u, v, _] = cam.project(joint);
@@ -232,10 +227,27 @@ fn waist_edit_widens_the_silhouette_by_the_projected_amount() {
             / (2 * BAND + 1) as f64
     };
     let (st, se) = (sil(&tracked), sil(&edited));
-    let before = width(&src);
+    let before = width(src);
     let projected = width(&se) - width(&st);
-    let measured = width(&out) - before;
-    println!("waist rows {}..={}: width {before:.2} px, widening measured {measured:.2} px, projected {projected:.2} px", y - BAND, y + BAND);
+    let measured = width(out) - before;
+    println!(
+        "view {}, waist rows {}..={}: width {before:.2} px, widening measured {measured:.2} px, projected {projected:.2} px",
+        c.view,
+        y - BAND,
+        y + BAND
+    );
+    (before, measured, projected)
+}
+
+#[test]
+fn waist_edit_widens_the_silhouette_by_the_projected_amount() {
+    let c = clip::clip("waist", 640, 360, 1);
+    let i = instance(&c, Depth::F32, 1);
+    i.set_double("waist_girth", 20.0);
+    let src = c.image(0, Depth::F32, 1);
+    let out = render(&i, &c, 0, &src, 1.0);
+    let edit = Edit::single(Attribute::WaistGirth, 20.0);
+    let (before, measured, projected) = waist_widening(&c, &edit, &src, &out);
     assert!(projected > 3.0, "the edit is visible: {projected} px");
     assert!(
         (measured - projected).abs() <= 0.15 * projected,
@@ -597,4 +609,78 @@ fn negative_row_bytes_render_the_same() {
         out.data != up.data,
         "the rows really are stored the other way round"
     );
+}
+
+/// Bilinear sample of RGB at canonical point `q` (pixel centres at +0.5).
+fn sample(img: &Img, q: [f64; 2], ch: usize) -> f64 {
+    let (x, y) = (q[0] - 0.5, q[1] - 0.5);
+    let (x0, y0) = (x.floor() as i32, y.floor() as i32);
+    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+    let at = |x: i32, y: i32| {
+        let x = x.clamp(img.bounds[0], img.bounds[2] - 1);
+        let y = y.clamp(img.bounds[1], img.bounds[3] - 1);
+        img.get(x, y, ch) as f64
+    };
+    let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
+    let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+/// Mean RGB difference, over the constraints of `view` that move by more than 1 px, between
+/// the output near each target and the source at the matching point near its tracked
+/// position: the backward MLS map carries the source at s_i to t_i (README, MLS warp).
+fn constraint_error(c: &Clip, view: usize, edit: &Edit, src: &Img, out: &Img) -> f64 {
+    let m = clip::model();
+    let fe = constraints_for_frame(m, &constraint_vertices(m), &c.track, 1, view, edit)
+        .unwrap()
+        .unwrap();
+    let (mut sum, mut n) = (0.0, 0);
+    for (s, t) in fe.constraints.src.iter().zip(&fe.constraints.dst) {
+        let d = [(s[0] - t[0]) as f64, (s[1] - t[1]) as f64];
+        if d[0].hypot(d[1]) <= 1.0 {
+            continue;
+        }
+        let (x, y) = (t[0].floor() as i32, t[1].floor() as i32);
+        let q = [x as f64 + 0.5 + d[0], y as f64 + 0.5 + d[1]];
+        sum += (0..3)
+            .map(|ch| (out.get(x, y, ch) as f64 - sample(src, q, ch)).abs())
+            .sum::<f64>()
+            / 3.0;
+        n += 1;
+    }
+    assert!(n >= 10, "view {view}: {n} moving constraints");
+    sum / n as f64
+}
+
+#[test]
+fn each_view_of_a_multi_view_track_warps_with_its_camera() {
+    let opts = SynthOptions {
+        views: 2,
+        frames: 1,
+        width: 640,
+        height: 360,
+        ..SynthOptions::default()
+    };
+    let views = clip::views("two-views", &opts);
+    let edit = Edit::single(Attribute::WaistGirth, 20.0);
+    for c in &views {
+        let src = c.image(0, Depth::F32, 4);
+        let i = instance(c, Depth::F32, 4);
+        i.set_double("waist_girth", 20.0);
+        let rendered = |view: usize| {
+            i.set_int("view", view as i32 + 1);
+            render(&i, c, 0, &src, 1.0)
+        };
+        let (right, wrong) = (rendered(c.view), rendered(1 - c.view));
+        // Constraint residuals with this view's camera: of the right render, of the render
+        // with the other camera, and of the unwarped source.
+        let e_right = constraint_error(c, c.view, &edit, &src, &right);
+        let e_wrong = constraint_error(c, c.view, &edit, &src, &wrong);
+        let e_none = constraint_error(c, c.view, &edit, &src, &src);
+        println!(
+            "view {}: constraint residual {e_right:.4} (other camera {e_wrong:.4}, no warp {e_none:.4})",
+            c.view
+        );
+        assert!(e_right < 0.1 * e_wrong.min(e_none), "view {}", c.view);
+    }
 }

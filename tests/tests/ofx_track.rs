@@ -115,8 +115,12 @@ fn describes_the_node_in_both_contexts() {
         assert_eq!(out.strs("OfxParamPropChoiceOption"), ["Source", "Overlay"]);
         assert_eq!(out.int("OfxParamPropDefault", 0), Some(0));
     }
-    let matte = p.param_props(Context::General, "trackFile");
-    assert!(matte.is_some());
+    let matte = p.clip_props(Context::General, "Matte").unwrap();
+    assert_eq!(matte.int("OfxImageClipPropOptional", 0), Some(0));
+    assert_eq!(
+        matte.strs("OfxImageEffectPropSupportedComponents"),
+        ["OfxImageComponentAlpha", "OfxImageComponentRGBA"]
+    );
     let icon = p
         .bundle
         .join("Contents/Resources/org.bodyreshape.BodyTrack.png");

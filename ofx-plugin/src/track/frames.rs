@@ -75,8 +75,9 @@ pub fn fetch(
 
 /// The whole image of `clip` at `t`; it must cover `frame` at full resolution.
 fn image(clip: Clip, t: f64, frame: Rect, what: &str) -> ofx::Result<Image> {
+    let region = [0.0, 0.0, frame.x1 as f64, frame.y1 as f64];
     let img = clip
-        .image(t, None)?
+        .image(t, Some(region))?
         .ok_or_else(|| ofx::Error::Msg(format!("the host gave no {what} image at frame {t}")))?;
     let b = img.bounds;
     if b.x0 > frame.x0 || b.y0 > frame.y0 || b.x1 < frame.x1 || b.y1 < frame.y1 {

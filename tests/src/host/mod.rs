@@ -1,7 +1,9 @@
 //! A small OFX host: loads the built `BodyReshape.ofx.bundle` from disk with libloading and
-//! drives it through the real C ABI, in the order Natron and Nuke use (load, describe,
-//! describeInContext, createInstance, clip preferences, regions, isIdentity, render,
-//! instanceChanged, destroyInstance).
+//! drives one of its plugins through the real C ABI, in the order Natron and Nuke use (load,
+//! describe, describeInContext, createInstance, clip preferences, regions, isIdentity,
+//! render, begin/instanceChanged/end, destroyInstance). Clips serve the render's images and,
+//! to plugins with temporal clip access, their frames at any time; the progress,
+//! multithread and memory suites ([`suites`]) record what the plugin asks of them.
 //!
 //! The parameter suite's `paramGetValue*` and the message suites' functions are C-variadic;
 //! stable Rust cannot define variadic functions, so the host defines them with the fixed
@@ -859,6 +861,15 @@ impl Plugin {
             .collect()
     }
 
+    /// Descriptor properties of clip `name` in a context.
+    pub fn clip_props(&self, ctx: Context, name: &str) -> Option<PropSet> {
+        let clips = self.context(ctx).clips.lock().unwrap();
+        clips
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c.props.clone())
+    }
+
     /// Parameter names and their descriptor properties in a context.
     pub fn param_props(&self, ctx: Context, name: &str) -> Option<PropSet> {
         let ps = self.context(ctx).params.params.lock().unwrap();
@@ -1013,15 +1024,29 @@ impl Instance {
         assert_eq!(self.param(name).kind, "OfxParamTypePushButton", "{name}");
         self.instance_changed_at(name, time)
     }
+    /// begin/instanceChanged/end, as hosts bracket a change.
     fn instance_changed_at(&self, name: &str, time: f64) -> i32 {
+        let bracket = PropSet::default();
+        bracket.set_str(ofx::kOfxPropChangeReason, "OfxChangeUserEdited");
+        let h = self.handle();
+        let s = self
+            .plugin
+            .action("OfxActionBeginInstanceChanged", h, Some(&bracket), None);
+        assert!(matches!(s, stat::OK | stat::REPLY_DEFAULT), "begin: {s}");
         let a = PropSet::default();
         a.set_str(ofx::kOfxPropType, "OfxTypeParameter");
         a.set_str(ofx::kOfxPropName, name);
         a.set_str(ofx::kOfxPropChangeReason, "OfxChangeUserEdited");
         a.set_doubles(ofx::kOfxPropTime, &[time]);
         a.set_doubles(ofx::kOfxImageEffectPropRenderScale, &[1.0, 1.0]);
-        self.plugin
-            .action("OfxActionInstanceChanged", self.handle(), Some(&a), None)
+        let changed = self
+            .plugin
+            .action("OfxActionInstanceChanged", h, Some(&a), None);
+        let s = self
+            .plugin
+            .action("OfxActionEndInstanceChanged", h, Some(&bracket), None);
+        assert!(matches!(s, stat::OK | stat::REPLY_DEFAULT), "end: {s}");
+        changed
     }
 
     /// Give clip `clip` the frames `first, first + 1, …` (clipGetImage at those times), its
