@@ -133,7 +133,7 @@ fn describe(effect: Effect) -> ofx::Result<i32> {
     // Track fetches every frame of the range (OFX: images at other times need temporal
     // clip access).
     p.set_int(k::kOfxImageEffectPropTemporalClipAccess, 0, 1)?;
-    p.set_int(k::kOfxImageEffectPropSupportsMultipleClipDepths, 0, 1)?;
+    p.set_int(k::kOfxImageEffectPropSupportsMultipleClipDepths, 0, 0)?;
     p.set_int(k::kOfxImageEffectPropSupportsMultipleClipPARs, 0, 0)?;
     Ok(stat::OK)
 }
@@ -358,7 +358,9 @@ impl Instance {
         if last < first {
             return Err(ofx::Error::Msg(format!("empty frame range {first}–{last}")));
         }
-        let frame_rate = src_props.get_double(k::kOfxImageEffectPropFrameRate, 0)?;
+        let frame_rate = src_props
+            .get_double(k::kOfxImageEffectPropFrameRate, 0)
+            .or_else(|_| effect.props()?.get_double(k::kOfxImageEffectPropFrameRate, 0))?;
         let general = is_name(
             k::kOfxImageEffectContextGeneral,
             &effect.props()?.get_str(k::kOfxImageEffectPropContext, 0)?,
@@ -471,4 +473,17 @@ fn draw<T: Sample>(
         m.draw(&mut dv, args.window, args.scale);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tracker_errors_name_clip_frames() {
+        let e = tracker_error(&TrackerError::EmptyMatte { index: 2 }, 11);
+        assert!(e.starts_with("frame 13: the matte is empty"), "{e}");
+        let e = tracker_error(&TrackerError::SizeMismatch { index: 0 }, -4);
+        assert!(e.starts_with("frame -4:"), "{e}");
+    }
 }

@@ -102,3 +102,20 @@ impl Run<'_> {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::stage_span;
+
+    #[test]
+    fn stages_tile_the_bar_in_tracker_order() {
+        let mut end = 0.0;
+        for stage in ["features", "initial pass", "keyframes", "frames"] {
+            let (start, len) = stage_span(stage).unwrap();
+            assert!((start - end).abs() < 1e-12 && len > 0.0, "{stage}");
+            end = start + len;
+        }
+        assert!((end - 1.0).abs() < 1e-12);
+        assert_eq!(stage_span("unknown"), None);
+    }
+}
