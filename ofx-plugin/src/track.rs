@@ -360,7 +360,11 @@ impl Instance {
         }
         let frame_rate = src_props
             .get_double(k::kOfxImageEffectPropFrameRate, 0)
-            .or_else(|_| effect.props()?.get_double(k::kOfxImageEffectPropFrameRate, 0))?;
+            .or_else(|_| {
+                effect
+                    .props()?
+                    .get_double(k::kOfxImageEffectPropFrameRate, 0)
+            })?;
         let general = is_name(
             k::kOfxImageEffectContextGeneral,
             &effect.props()?.get_str(k::kOfxImageEffectPropContext, 0)?,
