@@ -188,23 +188,42 @@ fn cancelling_leaves_the_previous_track_file_untouched() {
     let frames = (0..FRAMES).map(|f| c.keyed(f, Depth::F32)).collect();
     i.set_frames("Source", 1.0, 25.0, frames);
     assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
-    i.abort_progress_after(FRAMES + 2);
-    assert_eq!(i.press("track", 1.0), stat::OK);
-    assert_eq!(std::fs::read(&path).unwrap(), before, "file changed");
-    no_temp_files(path.parent().unwrap());
-    let m = i.messages();
-    assert!(
-        m.iter()
-            .any(|m| m.contains("cancelled") && m.contains(path.to_str().unwrap())),
-        "{m:?}"
-    );
-    let calls = i.progress_calls();
-    assert_eq!(calls.last().map(|c| &c.0), Some(&ProgressCall::End));
-    let updates = calls
-        .iter()
-        .filter(|(c, _)| matches!(c, ProgressCall::Update(_)))
-        .count();
-    assert_eq!(updates, FRAMES + 2, "stopped at the first refused update");
+    // Cancel while the frames are fetched (one update per frame), then in the tracker (the
+    // first update after the fetch).
+    for (phase, n) in [("fetch", 3), ("tracker", FRAMES + 1)] {
+        i.abort_progress_after(n);
+        let t0 = std::time::Instant::now();
+        assert_eq!(i.press("track", 1.0), stat::OK);
+        println!(
+            "cancelled in the {phase} after {:.2} s",
+            t0.elapsed().as_secs_f64()
+        );
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            before,
+            "{phase}: file changed"
+        );
+        no_temp_files(path.parent().unwrap());
+        let m = i.messages();
+        assert!(
+            m.last()
+                .is_some_and(|m| m.contains("cancelled") && m.contains(path.to_str().unwrap())),
+            "{phase}: {m:?}"
+        );
+        assert_eq!(i.persistent_message(), None, "a cancel is not an error");
+        let calls = i.progress_calls();
+        let start = calls
+            .iter()
+            .rposition(|(c, _)| matches!(c, ProgressCall::Start(_)))
+            .unwrap();
+        let run = &calls[start..];
+        assert_eq!(run.last().map(|c| &c.0), Some(&ProgressCall::End));
+        let updates = run
+            .iter()
+            .filter(|(c, _)| matches!(c, ProgressCall::Update(_)))
+            .count();
+        assert_eq!(updates, n, "{phase}: stopped at the first refused update");
+    }
 }
 
 #[test]

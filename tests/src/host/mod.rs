@@ -1073,9 +1073,11 @@ impl Instance {
     pub fn progress_calls(&self) -> Vec<(ProgressCall, ThreadId)> {
         self.effect().progress.lock().unwrap().calls.clone()
     }
-    /// Answer "abort" (kOfxStatReplyNo) from the `n`th progress update on.
+    /// Answer "abort" (kOfxStatReplyNo) from the `n`th progress update after this call on.
     pub fn abort_progress_after(&self, n: usize) {
-        self.effect().progress.lock().unwrap().abort_after = Some(n);
+        let mut l = self.effect().progress.lock().unwrap();
+        l.abort_after = Some(n);
+        l.updates = 0;
     }
     /// Memory suite allocations made for this instance: (all so far, not yet freed).
     pub fn host_allocations(&self) -> (usize, usize) {
