@@ -148,3 +148,72 @@ pub fn evaluate(
         frames,
     }
 }
+
+/// Jitter of a track: the RMS second difference `p(t+1) − 2p(t) + p(t−1)` (pixels), over
+/// consecutive frame triples, of the projected warp-constraint vertices (the points that drive
+/// the warp, `edit::constraint_vertices`, posed with the track's shape).
+#[derive(Clone, Debug, Serialize)]
+pub struct Jitter {
+    /// Of the tracked points themselves (includes the true motion's acceleration).
+    pub raw_px: f64,
+    /// Of their error against the truth's points: what the viewer sees as the warp wobbling
+    /// relative to the body. Absent without ground truth.
+    pub error_px: Option<f64>,
+}
+
+/// The [`Jitter`] of view `view` of `track`, with `truth` when given.
+pub fn jitter(model: &BodyModel, track: &Track, truth: Option<&Track>, view: usize) -> Jitter {
+    let vertices = crate::edit::constraint_vertices(model);
+    let points = |t: &Track, pose: &crate::model::Pose| -> Vec<[f64; 2]> {
+        let posed = model.pose(pose, &t.shape).vertices;
+        let cam = &t.views[view];
+        vertices
+            .iter()
+            .map(|&v| {
+                let p = cam.project(posed[v as usize].map(|c| c as f64));
+                [p[0], p[1]]
+            })
+            .collect()
+    };
+    let tracked: Vec<(i64, Vec<[f64; 2]>)> = track
+        .frames
+        .iter()
+        .map(|f| (f.frame, points(track, &f.pose)))
+        .collect();
+    let errors: Option<Vec<(i64, Vec<[f64; 2]>)>> = truth.map(|tt| {
+        tracked
+            .iter()
+            .filter_map(|(frame, p)| {
+                let q = points(tt, &tt.frame(*frame)?.pose);
+                let e = p.iter().zip(&q).map(|(a, b)| [a[0] - b[0], a[1] - b[1]]);
+                Some((*frame, e.collect()))
+            })
+            .collect()
+    });
+    Jitter {
+        raw_px: rms_second_difference(&tracked),
+        error_px: errors.as_deref().map(rms_second_difference),
+    }
+}
+
+/// RMS of the second difference over consecutive frame triples; 0 without any.
+fn rms_second_difference(series: &[(i64, Vec<[f64; 2]>)]) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for w in series.windows(3) {
+        let [(fa, a), (fb, b), (fc, c)] = [&w[0], &w[1], &w[2]];
+        if *fb != fa + 1 || *fc != fb + 1 {
+            continue;
+        }
+        for ((p, q), r) in a.iter().zip(b).zip(c) {
+            for k in 0..2 {
+                sum += (r[k] - 2.0 * q[k] + p[k]).powi(2);
+            }
+            n += 1;
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        (sum / n as f64).sqrt()
+    }
+}

@@ -1,6 +1,7 @@
 //! 1000 createInstance/destroyInstance cycles of both nodes through the real ABI must not grow the
-//! process's memory. Its own test binary, so no other test allocates meanwhile. For a
-//! precise check run it under valgrind (see README).
+//! process's memory. Its own test binary, so no other test allocates meanwhile. The exact check
+//! re-runs that test under valgrind's leak checker (installed by `.ci/setup`; required in CI
+//! through `BODYRESHAPE_REQUIRE_VALGRIND=1`).
 
 use bodyreshape_tests::clip;
 use bodyreshape_tests::host::{plugin, stat, track_plugin, Context, Depth};
@@ -51,4 +52,52 @@ fn create_destroy_cycles_do_not_grow_memory() {
     if !valgrind {
         assert!(grown < 2048, "grew {grown} KiB");
     }
+}
+
+/// The cycles again under valgrind: no block definitely or indirectly lost. ("Possibly lost"
+/// blocks are thread pools and statics allocated once.)
+#[test]
+fn valgrind_finds_no_leak_in_create_destroy_cycles() {
+    if std::env::var("LD_PRELOAD").is_ok_and(|p| p.contains("vgpreload")) {
+        return; // this is the inner run
+    }
+    let found = std::process::Command::new("valgrind")
+        .arg("--version")
+        .output();
+    if found.is_err() {
+        assert!(
+            std::env::var("BODYRESHAPE_REQUIRE_VALGRIND").as_deref() != Ok("1"),
+            "valgrind is required (BODYRESHAPE_REQUIRE_VALGRIND=1) but not installed: run .ci/setup"
+        );
+        println!("skipping: valgrind is not installed");
+        return;
+    }
+    // Build the bundle here; the run under valgrind reuses it.
+    let bundle = bodyreshape_tests::host::bundle_path();
+    let out = std::process::Command::new("valgrind")
+        .env("BODYRESHAPE_TEST_BUNDLE", bundle)
+        .args([
+            "--leak-check=full",
+            "--errors-for-leak-kinds=definite,indirect",
+            "--error-exitcode=9",
+        ])
+        .arg(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "create_destroy_cycles_do_not_grow_memory",
+            "--test-threads=1",
+        ])
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    let summary: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("definitely lost:") || l.contains("indirectly lost:"))
+        .collect();
+    println!("{}", summary.join("\n"));
+    assert!(
+        out.status.success() && summary.len() == 2,
+        "valgrind reports leaks or the run failed ({:?}):\n{log}",
+        out.status
+    );
 }

@@ -10,6 +10,7 @@ pub mod init;
 pub mod kinematics;
 pub mod klt;
 pub mod mask;
+pub mod smooth;
 
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose};

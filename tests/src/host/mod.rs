@@ -685,8 +685,12 @@ impl Context {
 }
 
 /// Build the cdylib with cargo (same target directory and profile as this test) and
-/// assemble the bundle next to it. Returns the bundle path.
+/// assemble the bundle next to it. Returns the bundle path. A child test process gets the
+/// parent's bundle through `BODYRESHAPE_TEST_BUNDLE` and uses it as it is.
 pub fn build_bundle() -> PathBuf {
+    if let Some(p) = std::env::var_os("BODYRESHAPE_TEST_BUNDLE") {
+        return PathBuf::from(p);
+    }
     let exe = std::env::current_exe().unwrap();
     let profile_dir = exe.parent().and_then(Path::parent).unwrap().to_path_buf();
     let target = profile_dir.parent().unwrap();
@@ -710,7 +714,8 @@ pub fn build_bundle() -> PathBuf {
     .expect("assemble bundle")
 }
 
-fn bundle_path() -> &'static Path {
+/// The assembled bundle the host loads (built once per process).
+pub fn bundle_path() -> &'static Path {
     static B: OnceLock<PathBuf> = OnceLock::new();
     B.get_or_init(build_bundle)
 }

@@ -1,0 +1,110 @@
+//! Temporal smoothing of a pose track: zero phase (linear motion and a steady full turn come
+//! through unchanged), and on a walk with per-frame fitting noise it removes most of the jitter
+//! of the warp's constraint points without raising the joint error.
+
+mod common;
+
+use bodyreshape_core::eval::jitter;
+use bodyreshape_core::model::{Pose, DOFS, JOINT_COUNT};
+use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+use bodyreshape_core::track::smooth::{smooth_run, smooth_track};
+use bodyreshape_core::trackfile::Track;
+use common::model;
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+fn root_quat(p: &Pose) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_scaled_axis(Vector3::new(p.0[3], p.0[4], p.0[5]))
+}
+
+#[test]
+fn linear_motion_and_a_full_turn_pass_unchanged() {
+    let poses: Vec<Pose> = (0..30)
+        .map(|t| {
+            let mut p = Pose::standing();
+            let t = t as f64;
+            p.0[0] = 0.05 * t; // walking along x
+            p.0[4] = -3.0 + 0.25 * t; // a steady turn about y, through ±π
+            p.0[Pose::dof("l_knee").unwrap()] = 0.2 + 0.01 * t;
+            p
+        })
+        .collect();
+    let out = smooth_run(&poses, 2.0);
+    for (a, b) in poses.iter().zip(&out) {
+        assert!((a.0[0] - b.0[0]).abs() < 1e-12);
+        let k = Pose::dof("l_knee").unwrap();
+        assert!((a.0[k] - b.0[k]).abs() < 1e-12);
+        let angle = root_quat(a).angle_to(&root_quat(b));
+        assert!(angle < 1e-3, "root rotation off by {angle} rad");
+        // The track keeps its own unwrapped angle.
+        assert!((a.0[4] - b.0[4]).abs() < 1e-3, "{} vs {}", a.0[4], b.0[4]);
+    }
+}
+
+#[test]
+fn smoothing_removes_fitting_jitter_without_raising_the_joint_error() {
+    let m = model();
+    let opts = SynthOptions {
+        motion: Motion::Walk,
+        views: 1,
+        frames: 48,
+        width: 640,
+        height: 360,
+        seed: 1,
+        fps: 25.0,
+        mask_noise: 0.0,
+        motion_blur: false,
+        sensor_noise: 0.0,
+    };
+    let scene = Scene::new(m, &opts).unwrap();
+    let truth = scene.track();
+    // Per-frame fitting noise: 1.5° on every angle, 4 mm on the root position.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (angle, shift) = (
+        Normal::new(0.0, 0.026).unwrap(),
+        Normal::new(0.0, 0.004).unwrap(),
+    );
+    let mut noisy = truth.clone();
+    for f in &mut noisy.frames {
+        for (i, v) in f.pose.0.iter_mut().enumerate() {
+            *v += if i < 3 {
+                shift.sample(&mut rng)
+            } else {
+                angle.sample(&mut rng)
+            };
+            *v = v.clamp(DOFS[i].min, DOFS[i].max);
+        }
+    }
+    let mut smoothed = noisy.clone();
+    smooth_track(&mut smoothed, 1.5);
+    let joint = |t: &Track| {
+        let cam = &t.views[0];
+        let mut sum = 0.0;
+        for (f, g) in t.frames.iter().zip(&truth.frames) {
+            let a = m.pose(&f.pose, &t.shape).joints;
+            let b = m.pose(&g.pose, &truth.shape).joints;
+            for (p, q) in a.iter().zip(&b) {
+                let (p, q) = (cam.project(*p), cam.project(*q));
+                sum += ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+            }
+        }
+        sum / (t.frames.len() * JOINT_COUNT) as f64
+    };
+    let (j_noisy, j_smooth) = (
+        jitter(m, &noisy, Some(&truth), 0),
+        jitter(m, &smoothed, Some(&truth), 0),
+    );
+    let (e_noisy, e_smooth) = (j_noisy.error_px.unwrap(), j_smooth.error_px.unwrap());
+    let truth_jitter = jitter(m, &truth, Some(&truth), 0);
+    println!(
+        "jitter of the error: noisy {e_noisy:.3} px → smoothed {e_smooth:.3} px; raw: truth {:.3}, \
+         noisy {:.3}, smoothed {:.3}",
+        truth_jitter.raw_px, j_noisy.raw_px, j_smooth.raw_px
+    );
+    assert_eq!(truth_jitter.error_px, Some(0.0));
+    assert!(e_smooth < 0.3 * e_noisy, "{e_noisy} → {e_smooth}");
+    let (a, b) = (joint(&noisy), joint(&smoothed));
+    println!("mean 2D joint error: noisy {a:.2} px → smoothed {b:.2} px");
+    assert!(b <= a, "smoothing raised the joint error {a} → {b}");
+}
