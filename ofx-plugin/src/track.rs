@@ -9,6 +9,7 @@ mod run;
 use crate::ofx::{self, is_name, stat, sys, Depth, Effect, Image, ParamSet, PropSet, RenderArgs};
 use crate::shared::{self, TrackCache};
 use bodyreshape_core::model::BodyModel;
+use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{TrackOptions, TrackerError};
 use bodyreshape_core::trackfile::Track;
 use bodyreshape_core::warp::image::Sample;
@@ -53,6 +54,7 @@ const WHOLE_RANGE: &str = "wholeRange";
 const FIRST: &str = "firstFrame";
 const LAST: &str = "lastFrame";
 const KEYFRAMES: &str = "keyframes";
+const SMOOTHING: &str = "smoothing";
 const TRACK: &str = "track";
 const OUTPUT: &str = "output";
 /// The matte input of the General context; its alpha is the actor's silhouette.
@@ -208,6 +210,17 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
         20,
         (1, 500),
     )?;
+    ofx::DoubleParam {
+        name: SMOOTHING,
+        label: "Smoothing",
+        hint: "Temporal smoothing of the tracked pose, in frames (the σ of a zero-phase Gaussian \
+filter), so the reshape does not jitter with per-frame fitting noise. 0 is off.",
+        default: DEFAULT_SMOOTHING,
+        range: (0.0, 10.0),
+        display: (0.0, 4.0),
+        animates: false,
+    }
+    .define(&params)?;
     ofx::define_button(
         &params,
         TRACK,
@@ -381,6 +394,7 @@ impl Instance {
             MatteSource::SourceAlpha
         };
         let keyframes = params.get(KEYFRAMES)?.int_at(time)?.max(1) as usize;
+        let smoothing = params.get(SMOOTHING)?.double_at(time)?;
         let bar = effect.progress(&format!("Body Track: frames {first}–{last}"));
         let cancelled = || {
             effect.warning_message(&format!(
@@ -410,6 +424,7 @@ impl Instance {
             Err(TrackerError::Aborted) => return cancelled(),
             Err(e) => return Err(ofx::Error::Msg(tracker_error(&e, first))),
         };
+        smooth_track(&mut track, smoothing);
         keep_user_constraints(&mut track, self.model, &path);
         track
             .write(&path)

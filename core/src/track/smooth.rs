@@ -13,6 +13,9 @@ use crate::model::{Pose, DOFS};
 use crate::trackfile::Track;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
+/// Default σ (frames) of the CLI and the Body Track node.
+pub const DEFAULT_SMOOTHING: f64 = 1.0;
+
 /// Smooth the poses of `track` with a Gaussian of `sigma` frames (0 leaves them as they are).
 pub fn smooth_track(track: &mut Track, sigma: f64) {
     if sigma.is_nan() || sigma <= 0.0 {
