@@ -30,6 +30,7 @@ pub struct DemoArgs {
     /// Motion of the synthetic actor: walk, jog, turn or arms.
     #[arg(long, default_value = "walk")]
     motion: Motion,
+    /// Random seed of the synthetic clip (body shape, heading, gait, textures).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Matte edge noise in pixels, as a keyer or roto would leave it.

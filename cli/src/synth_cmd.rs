@@ -13,13 +13,16 @@ pub struct SynthArgs {
     /// 1: one scaled-orthographic camera; N > 1: N calibrated perspective cameras in a ring.
     #[arg(long, default_value_t = 1)]
     views: usize,
+    /// Frames to render (numbered from 0001).
     #[arg(long, default_value_t = 48)]
     frames: usize,
     /// WIDTHxHEIGHT.
     #[arg(long, default_value = "640x360", value_parser = parse_size)]
     size: (usize, usize),
+    /// Random seed: body shape, heading, speed, gait phase, textures (same seed, same clip).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Frame rate recorded in truth.track; also sets the motion's time step.
     #[arg(long, default_value_t = 25.0)]
     fps: f64,
     /// Matte edge noise in pixels (eroded, dilated, blobby edges); 0 = exact mattes.
