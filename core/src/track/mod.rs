@@ -167,6 +167,7 @@ impl Clip<'_> {
         shape: &[f64],
         start: &Pose,
         prev: Option<&ModelView>,
+        global: bool,
         timings: &mut Timings,
     ) -> FrameFit {
         let obs = prev.map(|v| self.observations(t, v)).unwrap_or_default();
@@ -187,6 +188,13 @@ impl Clip<'_> {
             false,
         );
         timings.local += t0.elapsed().as_secs_f64();
+        if !global {
+            return FrameFit {
+                pose: r.pose,
+                error: r.error,
+                view: r.view,
+            };
+        }
         let t1 = Instant::now();
         let errors = global::chain_errors(self.model, &r.view, &self.mattes[t]);
         let rest = self.model.rest_shape(shape);
@@ -255,22 +263,54 @@ impl Clip<'_> {
             let start = match t {
                 0 => *first,
                 1 => out[0].pose,
-                _ => {
-                    // Constant-velocity prediction of the root translation.
-                    let (a, b) = (&out[t - 2].pose, &out[t - 1].pose);
-                    let mut p = *b;
-                    for d in 0..3 {
-                        p.0[d] += b.0[d] - a.0[d];
-                    }
-                    p
-                }
+                _ => kinematics::predict(&out[t - 2].pose, &out[t - 1].pose, 0.5),
             };
             let prev = out.last().map(|f| &f.view);
-            let f = self.fit_frame(t, shape, &start, prev, timings);
+            let f = self.fit_frame(t, shape, &start, prev, true, timings);
             out.push(f);
         }
         progress(stage, n, n);
         Ok(out)
+    }
+
+    /// The start pose among candidates for frame 0: each is fitted, then tracked locally
+    /// through the first `INIT_FRAMES`; the lowest summed global score wins (the feature
+    /// residuals tell a body turning one way from its mirror image turning the other), ties
+    /// going to facing the camera in every frame.
+    fn choose_start(
+        &self,
+        shape: &[f64],
+        candidates: &[Pose],
+        timings: &mut Timings,
+    ) -> Option<Pose> {
+        let rest = self.model.rest_shape(shape);
+        let n = self.mattes.len().min(INIT_FRAMES);
+        let t0 = Instant::now();
+        let best = candidates
+            .iter()
+            .map(|c| {
+                let first = self.fit_frame(0, shape, c, None, true, timings);
+                let mut score = global::xor(&first.view, &self.mattes[0]) as f64
+                    - init::facing_bonus(&first.pose, &self.mattes[0]);
+                let mut fits = vec![first];
+                for t in 1..n {
+                    let start = match t {
+                        1 => fits[0].pose,
+                        _ => kinematics::predict(&fits[t - 2].pose, &fits[t - 1].pose, 0.5),
+                    };
+                    let prev = &fits[t - 1].view;
+                    let obs = self.observations(t, prev);
+                    let f = self.fit_frame(t, shape, &start, Some(prev), false, timings);
+                    score += self.global_score(&rest, &f.pose, t, &obs)
+                        - init::facing_bonus(&f.pose, &self.mattes[t]);
+                    fits.push(f);
+                }
+                (score, fits[0].pose)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|b| b.1);
+        timings.keyframes += t0.elapsed().as_secs_f64();
+        best
     }
 
     /// Shape and pose together on keyframes (block coordinate descent: poses, then a
@@ -327,6 +367,8 @@ impl Clip<'_> {
 
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
+/// Frames each facing candidate is tracked through before one is chosen.
+const INIT_FRAMES: usize = 6;
 
 /// Keyframes spread evenly over the clip.
 pub fn keyframes(n: usize, count: usize) -> Vec<usize> {
@@ -377,21 +419,11 @@ pub fn track(
         cam,
         opts,
     };
-    // The best few facing directions, each fitted locally and globally; the lowest XOR wins.
-    let mean_shape = vec![0.0; model.shape_count()];
-    let pose0 = candidates
-        .iter()
-        .take(INIT_CANDIDATES)
-        .map(|c| {
-            let f = clip.fit_frame(0, &mean_shape, c, None, &mut timings);
-            let score =
-                global::xor(&f.view, &mattes[0]) as f64 - init::facing_bonus(&f.pose, &mattes[0]);
-            (score, f.pose)
-        })
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|b| b.1)
-        .ok_or(TrackerError::EmptyMatte { index: 0 })?;
     let mean = vec![0.0; model.shape_count()];
+    let n_cand = candidates.len().min(INIT_CANDIDATES);
+    let pose0 = clip
+        .choose_start(&mean, &candidates[..n_cand], &mut timings)
+        .ok_or(TrackerError::EmptyMatte { index: 0 })?;
     let first = clip.pass(&mean, &pose0, progress, "initial pass", &mut timings)?;
     let shape = if opts.solve_shape {
         let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
