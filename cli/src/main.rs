@@ -2,6 +2,7 @@
 //! and benchmarks).
 
 mod bench;
+mod bench_track;
 mod model_cmd;
 mod picture;
 mod synth_cmd;

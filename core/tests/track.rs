@@ -70,3 +70,43 @@ fn pose_and_shape_jacobians_match_finite_differences() {
     // f32 vertices limit central differences to about 1e-7 m / 1e-4 = 1e-3 m per unit.
     assert!(worst < 0.005, "largest Jacobian mismatch {worst}");
 }
+
+/// The depth mirror of a pose casts the same orthographic silhouette (the monocular front/back
+/// ambiguity the start-pose choice must weigh), with left and right joints exchanged.
+#[test]
+fn depth_mirror_keeps_the_orthographic_silhouette() {
+    use bodyreshape_core::camera::Camera;
+    use bodyreshape_core::render;
+    use bodyreshape_core::track::global::depth_mirror;
+    let m = model();
+    let mut pose = Pose::standing();
+    for (name, v) in [
+        ("root.ry", 0.9),
+        ("root.rx", 0.1),
+        ("spine.y", 0.2),
+        ("l_hip.x", -0.5),
+        ("r_knee", 0.9),
+        ("l_shoulder.x", 0.4),
+        ("r_elbow", 1.2),
+        ("neck.y", 0.3),
+    ] {
+        pose.0[Pose::dof(name).unwrap()] = v;
+    }
+    let cam = Camera::ScaledOrthographic {
+        scale: 150.0,
+        principal: [160.0, 150.0],
+        image_size: [320, 300],
+    };
+    let mirror = depth_mirror(&pose);
+    let a = render::silhouette(m, &pose, &[], &cam);
+    let b = render::silhouette(m, &mirror, &[], &cam);
+    let iou = render::iou(&a, &b);
+    assert!(iou > 0.97, "mirror silhouette IoU {iou}");
+    let ja = m.pose(&pose, &[]).joints;
+    let jb = m.pose(&mirror, &[]).joints;
+    use bodyreshape_core::model::skeleton::joint;
+    let d = |p: [f64; 3], q: [f64; 3]| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+    assert!(d(ja[joint::L_KNEE], jb[joint::R_KNEE]) < 0.01);
+    assert!(d(ja[joint::R_ELBOW], jb[joint::L_ELBOW]) < 0.01);
+    assert!(d(ja[joint::L_KNEE], jb[joint::L_KNEE]) > 0.05);
+}

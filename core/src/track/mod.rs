@@ -273,8 +273,8 @@ impl Clip<'_> {
         Ok(out)
     }
 
-    /// The start pose among candidates for frame 0: each is fitted, then tracked locally
-    /// through the first `INIT_FRAMES`; the lowest summed global score wins (the feature
+    /// The start pose among candidates for frame 0: each is fitted and, with its depth mirror
+    /// (alike in silhouette), tracked locally through the first `INIT_FRAMES`; the lowest summed global score wins (the feature
     /// residuals tell a body turning one way from its mirror image turning the other), ties
     /// going to facing the camera in every frame.
     fn choose_start(
@@ -286,10 +286,20 @@ impl Clip<'_> {
         let rest = self.model.rest_shape(shape);
         let n = self.mattes.len().min(INIT_FRAMES);
         let t0 = Instant::now();
-        let best = candidates
-            .iter()
-            .map(|c| {
-                let first = self.fit_frame(0, shape, c, None, true, timings);
+        let mut hypotheses = Vec::new();
+        for c in candidates {
+            let f = self.fit_frame(0, shape, c, None, true, timings);
+            let m = global::depth_mirror(&f.pose);
+            hypotheses.push(f);
+            hypotheses.push(FrameFit {
+                view: fit::model_view(self.model, &rest, &m, &self.cam),
+                pose: m,
+                error: 0.0,
+            });
+        }
+        let best = hypotheses
+            .into_iter()
+            .map(|first| {
                 let mut score = global::xor(&first.view, &self.mattes[0]) as f64
                     - init::facing_bonus(&first.pose, &self.mattes[0]);
                 let mut fits = vec![first];
