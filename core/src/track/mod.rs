@@ -12,7 +12,7 @@ pub mod klt;
 pub mod mask;
 
 use crate::camera::Camera;
-use crate::model::{BodyModel, Pose};
+use crate::model::{BodyModel, Pose, POSE_DOFS};
 use crate::render::{self, NO_TRIANGLE};
 use crate::trackfile::{FrameTrack, Track, ViewFit};
 use fit::{FitSettings, FrameTarget, ModelView, SurfaceObs};
@@ -323,57 +323,92 @@ impl Clip<'_> {
         best
     }
 
-    /// Shape and pose together on keyframes (block coordinate descent: poses, then a
-    /// Gauss-Newton step on the shape over all keyframes, with the Mahalanobis prior).
+    /// The shape on keyframes (paper §4.2: Eq. 2 over all keyframes, the pose of each fixed at
+    /// its tracked value): Levenberg-Marquardt on Λ with the Mahalanobis prior added once; a
+    /// step is kept only when the summed energy, re-linearised with fresh correspondences,
+    /// goes down.
     fn solve_shape(
         &self,
-        poses: &mut [Pose],
+        poses: &[Pose],
         keys: &[usize],
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<f64>, TrackerError> {
+        use nalgebra::{DMatrix, DVector};
+        use rayon::prelude::*;
         let m = self.model.shape_count();
-        let mut shape = vec![0.0; m];
         let s = &self.opts.fit;
-        for round in 0..3 {
-            if !progress("keyframes", round, 3) {
+        let w2 = s.w_shape_prior * s.w_shape_prior;
+        let lin = |shape: &[f64], poses: &[Pose]| -> Vec<(DMatrix<f64>, DVector<f64>, f64)> {
+            keys.par_iter()
+                .map(|&k| {
+                    let target = FrameTarget {
+                        matte: &self.mattes[k],
+                        contour: &self.contours[k],
+                        features: &[],
+                        previous: None,
+                    };
+                    fit::joint_normal(self.model, shape, &poses[k], &self.cam, &target, s)
+                })
+                .collect()
+        };
+        let total = |shape: &[f64], n: &[(DMatrix<f64>, DVector<f64>, f64)]| {
+            n.iter().map(|x| x.2).sum::<f64>() + w2 * shape.iter().map(|l| l * l).sum::<f64>()
+        };
+        let mut shape = vec![0.0; m];
+        let t0 = Instant::now();
+        let mut normals = lin(&shape, poses);
+        let mut cost = total(&shape, &normals);
+        let mut mu = 1e-3;
+        for round in 0..SHAPE_ROUNDS {
+            if !progress("keyframes", round, SHAPE_ROUNDS) {
                 return Err(TrackerError::Aborted);
             }
-            let t0 = Instant::now();
-            let mut h =
-                nalgebra::DMatrix::<f64>::identity(m, m) * (s.w_shape_prior * s.w_shape_prior);
-            let mut g = nalgebra::DVector::from_iterator(
-                m,
-                shape.iter().map(|l| l * s.w_shape_prior * s.w_shape_prior),
-            );
-            for &k in keys {
-                let target = FrameTarget {
-                    matte: &self.mattes[k],
-                    contour: &self.contours[k],
-                    features: &[],
-                    previous: None,
-                };
-                poses[k] =
-                    fit::fit(self.model, &shape, &poses[k], &self.cam, &target, s, false).pose;
-                let (hk, gk, _) =
-                    fit::shape_normal(self.model, &shape, &poses[k], &self.cam, &target, s);
-                h += hk;
-                g += gk;
+            let np = POSE_DOFS;
+            let mut sm = DMatrix::<f64>::identity(m, m) * w2;
+            let mut sg = DVector::from_iterator(m, shape.iter().map(|l| l * w2));
+            for (h, g, _) in &normals {
+                sm += h.view((np, np), (m, m));
+                sg += g.rows(np, m);
             }
             for d in 0..m {
-                h[(d, d)] *= 1.0 + 1e-3;
+                sm[(d, d)] *= 1.0 + mu;
             }
-            if let Some(step) = h.cholesky().map(|c| c.solve(&(-g))) {
-                for (l, d) in shape.iter_mut().zip(step.iter()) {
-                    *l = (*l + d).clamp(-3.0, 3.0);
+            let Some(ds) = sm.cholesky().map(|c| c.solve(&(-sg))) else {
+                mu *= 10.0;
+                continue;
+            };
+            let new_shape: Vec<f64> = shape
+                .iter()
+                .zip(ds.iter())
+                .map(|(l, d)| (l + d).clamp(-3.0, 3.0))
+                .collect();
+            let new_normals = lin(&new_shape, poses);
+            let new_cost = total(&new_shape, &new_normals);
+            if new_cost < cost {
+                let gain = (cost - new_cost) / cost.max(1e-12);
+                shape = new_shape;
+                normals = new_normals;
+                cost = new_cost;
+                mu = (mu * 0.3).max(1e-7);
+                if gain < 1e-4 {
+                    break;
+                }
+            } else {
+                mu *= 10.0;
+                if mu > 1e4 {
+                    break;
                 }
             }
-            timings.keyframes += t0.elapsed().as_secs_f64();
         }
-        progress("keyframes", 3, 3);
+        timings.keyframes += t0.elapsed().as_secs_f64();
+        progress("keyframes", SHAPE_ROUNDS, SHAPE_ROUNDS);
         Ok(shape)
     }
 }
+
+/// Levenberg-Marquardt rounds of the keyframe shape solve.
+const SHAPE_ROUNDS: usize = 15;
 
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
@@ -436,13 +471,18 @@ pub fn track(
         .ok_or(TrackerError::EmptyMatte { index: 0 })?;
     let first = clip.pass(&mean, &pose0, progress, "initial pass", &mut timings)?;
     let shape = if opts.solve_shape {
-        let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
+        let poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
         let keys = keyframes(n, opts.keyframes);
-        clip.solve_shape(&mut poses, &keys, progress, &mut timings)?
+        clip.solve_shape(&poses, &keys, progress, &mut timings)?
     } else {
-        mean
+        mean.clone()
     };
-    let fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
+    // Every frame again with the solved shape, unless the keyframes kept the mean.
+    let fits = if shape == mean {
+        first
+    } else {
+        clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?
+    };
     let mut track = Track::new(
         model.hash(),
         vec![clip.cam.clone()],
