@@ -36,6 +36,8 @@ enum Command {
     Synth(synth_cmd::SynthArgs),
     /// Track the body in a clip (frames + mattes) and write a track file.
     Track(track_cmd::TrackArgs),
+    /// Smooth a track's poses over time (zero-phase Gaussian) without re-tracking.
+    Smooth(track_cmd::SmoothArgs),
     /// Warp a frame sequence so the tracked body takes an edited shape (batch Body Reshape).
     Reshape(reshape_cmd::ReshapeArgs),
     /// The whole pipeline on the embedded default: synthetic clip → track → reshape with three
@@ -57,6 +59,7 @@ fn main() {
         Command::Model { command } => model_cmd::run(command),
         Command::Synth(args) => synth_cmd::run(args),
         Command::Track(args) => track_cmd::run_track(args),
+        Command::Smooth(args) => track_cmd::run_smooth(args),
         Command::Reshape(args) => reshape_cmd::run(args),
         Command::Demo(args) => demo_cmd::run(args),
         Command::Eval { command } => track_cmd::run_eval(command),

@@ -1,6 +1,7 @@
 //! `bodyreshape track` and `bodyreshape eval track`.
 
-use bodyreshape_core::eval::evaluate;
+use bodyreshape_core::eval::{evaluate, jitter};
+use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{image::Gray, mask::Mask, track, TrackOptions};
 use bodyreshape_core::trackfile::Track;
 use clap::{Args, Subcommand};
@@ -21,8 +22,12 @@ pub struct TrackArgs {
     /// Frame number of the first file.
     #[arg(long, default_value_t = 1)]
     first_frame: i64,
+    /// Frame rate recorded in the track file.
     #[arg(long, default_value_t = 25.0)]
     fps: f64,
+    /// Temporal smoothing of the pose, σ in frames of a zero-phase Gaussian (0 = off).
+    #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
+    smooth: f64,
     /// Body model file (default: the embedded model).
     #[arg(long)]
     model: Option<PathBuf>,
@@ -35,13 +40,17 @@ pub struct TrackArgs {
 pub enum EvalCommand {
     /// Accuracy of a track: silhouette IoU against mattes and, with --truth, 2D joint error.
     Track {
+        /// Track file to measure.
         #[arg(long)]
         track: PathBuf,
+        /// The true track (e.g. `truth.track` of `bodyreshape synth`): adds joint errors, IoU
+        /// against the true silhouette and the jitter of the error.
         #[arg(long)]
         truth: Option<PathBuf>,
         /// Folder of mattes named like the frames (0001.png for frame 1).
         #[arg(long)]
         masks: PathBuf,
+        /// Body model file (default: the embedded model).
         #[arg(long)]
         model: Option<PathBuf>,
         /// Print JSON (the only format; kept for scripts).
@@ -134,6 +143,8 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         &progress,
     )
     .map_err(|e| e.to_string())?;
+    let mut t = t;
+    smooth_track(&mut t, a.smooth);
     t.write(&a.out).map_err(|e| e.to_string())?;
     println!(
         "{}",
@@ -173,6 +184,36 @@ pub fn run_eval(c: EvalCommand) -> Result<(), String> {
             masks.display()
         ));
     }
-    println!("{}", serde_json::to_string_pretty(&ev).expect("json"));
+    let mut out = serde_json::to_value(&ev).expect("json");
+    out["jitter"] = serde_json::to_value(jitter(&model, &t, truth.as_ref(), 0)).expect("json");
+    println!("{}", serde_json::to_string_pretty(&out).expect("json"));
     Ok(())
+}
+
+#[derive(Args)]
+pub struct SmoothArgs {
+    /// Track file to smooth.
+    #[arg(long)]
+    track: PathBuf,
+    /// σ of the zero-phase Gaussian, in frames.
+    #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
+    sigma: f64,
+    /// Body model file (default: the embedded model).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Output track file (may be the input).
+    #[arg(short = 'o', long = "out")]
+    out: PathBuf,
+}
+
+/// `bodyreshape smooth`: re-smooth a track's poses without re-tracking.
+pub fn run_smooth(a: SmoothArgs) -> Result<(), String> {
+    if !(a.sigma.is_finite() && a.sigma >= 0.0) {
+        return Err(format!("--sigma {} must be ≥ 0", a.sigma));
+    }
+    let model = crate::model_cmd::load(a.model.as_ref())?;
+    let mut t = Track::read(&a.track, Some(model.hash()))
+        .map_err(|e| format!("track file {}: {e}", a.track.display()))?;
+    smooth_track(&mut t, a.sigma);
+    t.write(&a.out).map_err(|e| e.to_string())
 }
