@@ -47,6 +47,9 @@ pub struct NodeGrid {
     /// fine index (a0·k/kf, b0·k/kf); only nodes of refined cells are set.
     /// Empty when no cell is refined.
     pub fine: Vec<[f32; 2]>,
+    /// Interpolation weight along a cell of pixel offset i: `fracs[i]` is the
+    /// fraction [`cell`] gives, i / k (i = 0..k).
+    pub fracs: Vec<f32>,
 }
 
 /// Fine lattice spacing for coarse spacing k: k/4 when that divides k, else 1.
@@ -127,6 +130,7 @@ impl NodeGrid {
             refine: Vec::new(),
             kf: fine_spacing(k),
             fine: Vec::new(),
+            fracs: (0..k).map(|i| i as f32 / k as f32).collect(),
         };
         if k > 1 {
             let mut refine = vec![false; nx * ny];
@@ -294,23 +298,21 @@ impl NodeGrid {
             [lerp(n0[0], n1[0], ty), lerp(n0[1], n1[1], ty)]
         }));
         out.clear();
-        out.resize((x1 - x0) as usize, [0.0; 2]);
         let mut x = x0;
         while x < x1 {
             let (a, _) = cell(x, self.k);
             let end = ((a + 1) * self.k).min(x1);
-            let span = &mut out[(x - x0) as usize..(end - x0) as usize];
             if self.refined(a, b) {
-                for (xi, o) in (x..end).zip(span.iter_mut()) {
-                    *o = self.fine_at(xi, y);
-                }
+                out.extend((x..end).map(|xi| self.fine_at(xi, y)));
             } else {
                 let i = (a - self.a0) as usize;
                 let (c0, c1) = (cols[i], cols[i + 1]);
-                for (xi, o) in (x..end).zip(span.iter_mut()) {
-                    let tx = (xi - a * self.k) as f32 / self.k as f32;
-                    *o = [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)];
-                }
+                let f = (x - a * self.k) as usize..(end - a * self.k) as usize;
+                out.extend(
+                    self.fracs[f]
+                        .iter()
+                        .map(|&tx| [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)]),
+                );
             }
             x = end;
         }

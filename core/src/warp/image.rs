@@ -179,18 +179,22 @@ impl<'a, T: Sample> ImageView<'a, T> {
         out
     }
 
-    /// The 2 × 2 block of pixels with top-left (x, y), as two slices of two pixels each, when
-    /// all four lie inside the bounds (the bilinear interior fast path).
+    /// All elements of the view (see [`Self::offset`]).
     #[inline(always)]
-    pub fn quad(&self, x: i32, y: i32) -> Option<(&'a [T], &'a [T])> {
-        let b = self.layout.bounds;
-        if x < b.x0 || x + 1 >= b.x1 || y < b.y0 || y + 1 >= b.y1 {
-            return None;
-        }
-        let c = self.layout.components;
-        let o0 = self.layout.row_offset(y) + (x - b.x0) as usize * c;
-        let o1 = (o0 as isize + self.layout.stride) as usize;
-        Some((&self.data[o0..o0 + 2 * c], &self.data[o1..o1 + 2 * c]))
+    pub fn data(&self) -> &'a [T] {
+        self.data
+    }
+
+    /// Distance between rows y and y+1, in elements.
+    #[inline(always)]
+    pub fn stride(&self) -> isize {
+        self.layout.stride
+    }
+
+    /// Element offset in [`Self::data`] of pixel (x, y), which must lie inside the bounds.
+    #[inline(always)]
+    pub fn offset(&self, x: i32, y: i32) -> usize {
+        self.layout.row_offset(y) + (x - self.layout.bounds.x0) as usize * self.layout.components
     }
 
     /// Components of row `y` (inside the bounds), from x0 to x1.

@@ -4,7 +4,9 @@
 //! transparent black (all components 0), the OFX convention for pixels
 //! outside an image's region of definition.
 //!
-//! `resample.wgsl` mirrors `fetch`, `bilinear` and `bicubic` here.
+//! `resample.wgsl` mirrors `fetch`, `bilinear` and `bicubic` here; its
+//! `resample_main` does per pixel what `Block::locate` and `row_with` do
+//! per block.
 
 use super::grid::lerp;
 use super::image::{ImageView, Sample};
@@ -30,25 +32,44 @@ pub fn ifloor(x: f32) -> i32 {
     i - ((i as f32) > x) as i32
 }
 
-/// Bilinear sample at source index position (sx, sy).
+/// Bilinear sample at source index position (sx, sy) = (ix + tx, iy + ty).
 #[inline(always)]
-pub fn bilinear<T: Sample, const C: usize>(src: &ImageView<T>, sx: f32, sy: f32) -> [f32; C] {
-    let (ix, iy) = (ifloor(sx), ifloor(sy));
-    let (tx, ty) = (sx - ix as f32, sy - iy as f32);
-    let (p00, p10, p01, p11): ([f32; C], [f32; C], [f32; C], [f32; C]);
-    if let Some((r0, r1)) = src.quad(ix, iy) {
-        // Interior fast path: same values as `fetch`, one bounds check.
-        p00 = std::array::from_fn(|c| r0[c].to_f32());
-        p10 = std::array::from_fn(|c| r0[C + c].to_f32());
-        p01 = std::array::from_fn(|c| r1[c].to_f32());
-        p11 = std::array::from_fn(|c| r1[C + c].to_f32());
-    } else {
-        p00 = fetch::<T, C>(src, ix, iy);
-        p10 = fetch::<T, C>(src, ix + 1, iy);
-        p01 = fetch::<T, C>(src, ix, iy + 1);
-        p11 = fetch::<T, C>(src, ix + 1, iy + 1);
-    }
+pub fn bilinear<T: Sample, const C: usize>(
+    src: &ImageView<T>,
+    (ix, iy): (i32, i32),
+    (tx, ty): (f32, f32),
+) -> [f32; C] {
+    let p00 = fetch::<T, C>(src, ix, iy);
+    let p10 = fetch::<T, C>(src, ix + 1, iy);
+    let p01 = fetch::<T, C>(src, ix, iy + 1);
+    let p11 = fetch::<T, C>(src, ix + 1, iy + 1);
+    bilinear_mix(p00, p10, p01, p11, tx, ty)
+}
+
+#[inline(always)]
+fn bilinear_mix<const C: usize>(
+    p00: [f32; C],
+    p10: [f32; C],
+    p01: [f32; C],
+    p11: [f32; C],
+    tx: f32,
+    ty: f32,
+) -> [f32; C] {
     std::array::from_fn(|c| lerp(lerp(p00[c], p10[c], tx), lerp(p01[c], p11[c], tx), ty))
+}
+
+/// [`bilinear`] where all four taps lie inside the source: `o` is the
+/// offset of tap (ix, iy), no per-tap bounds test.
+#[inline(always)]
+fn bilinear_inner<T: Sample, const C: usize>(
+    src: &ImageView<T>,
+    o: usize,
+    (tx, ty): (f32, f32),
+) -> [f32; C] {
+    let o1 = (o as isize + src.stride()) as usize;
+    let (r0, r1) = (&src.data()[o..o + 2 * C], &src.data()[o1..o1 + 2 * C]);
+    let px = |r: &[T], i: usize| -> [f32; C] { std::array::from_fn(|c| r[i * C + c].to_f32()) };
+    bilinear_mix(px(r0, 0), px(r0, 1), px(r1, 0), px(r1, 1), tx, ty)
 }
 
 /// Catmull-Rom (cubic convolution, a = −½) weights for taps −1, 0, 1, 2.
@@ -62,16 +83,46 @@ pub fn cubic_weights(t: f32) -> [f32; 4] {
     ]
 }
 
-/// Bicubic (Catmull-Rom) sample at source index position (sx, sy).
+/// Bicubic (Catmull-Rom) sample at source index position (ix + tx, iy + ty).
 #[inline(always)]
-pub fn bicubic<T: Sample, const C: usize>(src: &ImageView<T>, sx: f32, sy: f32) -> [f32; C] {
-    let (ix, iy) = (ifloor(sx), ifloor(sy));
-    let (wx, wy) = (cubic_weights(sx - ix as f32), cubic_weights(sy - iy as f32));
+pub fn bicubic<T: Sample, const C: usize>(
+    src: &ImageView<T>,
+    (ix, iy): (i32, i32),
+    (tx, ty): (f32, f32),
+) -> [f32; C] {
+    bicubic_taps(tx, ty, |i, j| {
+        fetch::<T, C>(src, ix - 1 + i as i32, iy - 1 + j as i32)
+    })
+}
+
+/// [`bicubic`] where all 16 taps lie inside the source: `o` is the offset of
+/// tap (ix, iy).
+#[inline(always)]
+fn bicubic_inner<T: Sample, const C: usize>(
+    src: &ImageView<T>,
+    o: usize,
+    (tx, ty): (f32, f32),
+) -> [f32; C] {
+    let (d, s) = (src.data(), src.stride());
+    bicubic_taps(tx, ty, |i, j| {
+        let o = (o as isize + (j as isize - 1) * s) as usize + i * C - C;
+        std::array::from_fn(|c| d[o + c].to_f32())
+    })
+}
+
+/// Catmull-Rom sum of taps `tap(i, j)` (i, j = 0..4 for offsets −1..=2).
+#[inline(always)]
+fn bicubic_taps<const C: usize>(
+    tx: f32,
+    ty: f32,
+    tap: impl Fn(usize, usize) -> [f32; C],
+) -> [f32; C] {
+    let (wx, wy) = (cubic_weights(tx), cubic_weights(ty));
     let mut acc = [0f32; C];
     for (j, wyj) in wy.iter().enumerate() {
         let mut row = [0f32; C];
         for (i, wxi) in wx.iter().enumerate() {
-            let p = fetch::<T, C>(src, ix - 1 + i as i32, iy - 1 + j as i32);
+            let p = tap(i, j);
             for c in 0..C {
                 row[c] += wxi * p[c];
             }
@@ -83,13 +134,46 @@ pub fn bicubic<T: Sample, const C: usize>(src: &ImageView<T>, sx: f32, sy: f32) 
     acc
 }
 
-/// Source position for pixel (x, y) with displacement d; `None` (transparent
-/// black) if it is not finite or beyond any addressable pixel.
-#[inline(always)]
-pub fn source_pos(x: i32, y: i32, d: [f32; 2]) -> Option<(f32, f32)> {
-    let (sx, sy) = (x as f32 + d[0], y as f32 + d[1]);
-    const LIM: f32 = 1.0e9;
-    (sx.abs() < LIM && sy.abs() < LIM).then_some((sx, sy))
+/// Positions beyond this magnitude (px) are not addressable: transparent black.
+const LIM: f32 = 1.0e9;
+
+/// Pixels per block of [`render_row`]: their source positions are found in
+/// one vectorised pass, then their taps are read.
+const BLOCK: usize = 64;
+
+/// Where the pixels of a block sample: source position (ix + tx, iy + ty)
+/// and class: 0 unaddressable (not finite or beyond [`LIM`]), 1 some tap
+/// outside the source, 2 all taps inside.
+struct Block {
+    ix: [i32; BLOCK],
+    iy: [i32; BLOCK],
+    tx: [f32; BLOCK],
+    ty: [f32; BLOCK],
+    class: [u8; BLOCK],
+}
+
+impl Block {
+    /// Locate pixels `x0..x0 + disp.len()` of row `y` (at most [`BLOCK`]);
+    /// taps reach `reach = (before, after)` pixels around (ix, iy).
+    #[inline(always)]
+    fn locate(&mut self, src: Rect, reach: (i32, i32), x0: i32, y: i32, disp: &[[f32; 2]]) {
+        // All taps inside: ix − before ≥ x0 and ix + after < x1 (same in y).
+        let (lo_x, hi_x) = (src.x0 + reach.0, src.x1 - reach.1);
+        let (lo_y, hi_y) = (src.y0 + reach.0, src.y1 - reach.1);
+        let n = disp.len().min(BLOCK);
+        for (l, d) in disp[..n].iter().enumerate() {
+            let (sx, sy) = ((x0 + l as i32) as f32 + d[0], y as f32 + d[1]);
+            let ok = sx.abs() < LIM && sy.abs() < LIM;
+            let (sx, sy) = if ok { (sx, sy) } else { (0.0, 0.0) };
+            let (ix, iy) = (ifloor(sx), ifloor(sy));
+            let inner = ix >= lo_x && ix < hi_x && iy >= lo_y && iy < hi_y;
+            self.ix[l] = ix;
+            self.iy[l] = iy;
+            self.tx[l] = sx - ix as f32;
+            self.ty[l] = sy - iy as f32;
+            self.class[l] = ok as u8 + (ok && inner) as u8;
+        }
+    }
 }
 
 /// Render one output row `y`, pixels `window.x0..window.x1` with
@@ -105,31 +189,61 @@ pub fn render_row<S: Sample, T: Sample, const C: usize>(
     out: &mut [T],
 ) {
     // One loop per filter, so the choice is not re-made at every pixel.
+    let x0 = window.x0;
     match filter {
-        Filter::Bilinear => row_with::<S, T, C>(src, disp, y, window, out, bilinear::<S, C>),
-        Filter::Bicubic => row_with::<S, T, C>(src, disp, y, window, out, bicubic::<S, C>),
+        Filter::Bilinear => row_with::<S, T, C>(
+            src,
+            (0, 1),
+            (disp, x0, y),
+            out,
+            bilinear::<S, C>,
+            bilinear_inner::<S, C>,
+        ),
+        Filter::Bicubic => row_with::<S, T, C>(
+            src,
+            (1, 2),
+            (disp, x0, y),
+            out,
+            bicubic::<S, C>,
+            bicubic_inner::<S, C>,
+        ),
     }
 }
 
+/// Block by block: locate, then sample with `inner` (all taps inside, from
+/// the offset of tap (ix, iy)) or `edge` (taps may fall outside).
 #[inline(always)]
 fn row_with<S: Sample, T: Sample, const C: usize>(
     src: &ImageView<S>,
-    disp: &[[f32; 2]],
-    y: i32,
-    window: Rect,
+    reach: (i32, i32),
+    (disp, x0, y): (&[[f32; 2]], i32, i32),
     out: &mut [T],
-    sample: impl Fn(&ImageView<S>, f32, f32) -> [f32; C],
+    edge: impl Fn(&ImageView<S>, (i32, i32), (f32, f32)) -> [f32; C],
+    inner: impl Fn(&ImageView<S>, usize, (f32, f32)) -> [f32; C],
 ) {
-    for ((x, px), d) in (window.x0..window.x1)
-        .zip(out.chunks_exact_mut(C))
-        .zip(disp)
+    let mut b = Block {
+        ix: [0; BLOCK],
+        iy: [0; BLOCK],
+        tx: [0.0; BLOCK],
+        ty: [0.0; BLOCK],
+        class: [0; BLOCK],
+    };
+    for ((i, d), o) in disp
+        .chunks(BLOCK)
+        .enumerate()
+        .zip(out.chunks_mut(BLOCK * C))
     {
-        let v: [f32; C] = match source_pos(x, y, *d) {
-            None => [0.0; C],
-            Some((sx, sy)) => sample(src, sx, sy),
-        };
-        for c in 0..C {
-            px[c] = T::from_f32(v[c]);
+        b.locate(src.bounds(), reach, x0 + (i * BLOCK) as i32, y, d);
+        for (px, l) in o.chunks_exact_mut(C).zip(0..BLOCK) {
+            let (p, t) = ((b.ix[l], b.iy[l]), (b.tx[l], b.ty[l]));
+            let v = match b.class[l] {
+                2 => inner(src, src.offset(p.0, p.1), t),
+                1 => edge(src, p, t),
+                _ => [0.0; C],
+            };
+            for c in 0..C {
+                px[c] = T::from_f32(v[c]);
+            }
         }
     }
 }

@@ -1,6 +1,6 @@
 // Per-pixel displacement from the node grid and backward resampling. Twin of
 // `grid.rs` (`cell`, `NodeGrid::displacement`) and `resample.rs` (`fetch`,
-// `bilinear`, `cubic_weights`, `bicubic`, `source_pos`). Outside the source
+// `bilinear`, `cubic_weights`, `bicubic`, `Block::locate`). Outside the source
 // bounds samples are transparent black. Appended to `map.wgsl` (uses its
 // `P`, `nodes`, `flags`, `fine`, `node`, `lerp2` and `refined_rel`).
 
