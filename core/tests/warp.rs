@@ -191,6 +191,30 @@ fn lane_evaluation_matches_scalar_bitwise() {
     }
 }
 
+/// Rows that meet no constraint skip the snap test; lanes run on AVX where
+/// the CPU has it, `displacement` on baseline x86-64: both bit-identical.
+#[test]
+fn lane_evaluation_matches_scalar_bitwise_between_constraints() {
+    let (_, cons) = full_scene(true);
+    for v in VARIANTS {
+        for alpha in [1.0, 1.5] {
+            let p = WarpParams {
+                alpha,
+                ..params(v, Quality::Exact, Filter::Bilinear)
+            };
+            let f = prepare(&p, &cons).unwrap();
+            let xs: Vec<f32> = (0..45).map(|i| -20.25 + 43.7 * i as f32).collect();
+            for y in [-7.5f32, 333.3, 540.5, 1100.0] {
+                let mut row = vec![[0f32; 2]; xs.len()];
+                f.displacement_row(&xs, y, &mut row);
+                for (x, d) in xs.iter().zip(&row) {
+                    assert_eq!(*d, f.displacement([*x, y]), "{v:?} α {alpha} at ({x}, {y})");
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn render_scale_scales_the_field() {
     let (_, cons) = full_scene(false);

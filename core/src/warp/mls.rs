@@ -214,6 +214,10 @@ impl MlsField {
             }
             return;
         };
+        let avx = has_avx();
+        // d2 = dx² + dy² ≥ dy² in floats too, so a lane can only snap to a
+        // constraint with dy² < SNAP2; most rows have none and skip the test.
+        let snap = self.points.iter().any(|p| (p[1] - y) * (p[1] - y) < SNAP2);
         for (xc, oc) in xs.chunks(LANES).zip(out.chunks_mut(LANES)) {
             if xc.len() < LANES {
                 for (o, &x) in oc.iter_mut().zip(xc) {
@@ -223,11 +227,12 @@ impl MlsField {
             }
             let mut vx = [0f32; LANES];
             vx.copy_from_slice(xc);
-            let r = if self.alpha == 1.0 {
-                self.lanes(variant, &vx, y, |d2| 1.0 / d2)
-            } else {
-                let a = self.alpha;
-                self.lanes(variant, &vx, y, |d2| d2.powf(-a))
+            let a = self.alpha;
+            let r = match (a == 1.0, snap) {
+                (true, false) => self.lanes::<false>(avx, variant, &vx, y, |d2| 1.0 / d2),
+                (true, true) => self.lanes::<true>(avx, variant, &vx, y, |d2| 1.0 / d2),
+                (false, false) => self.lanes::<false>(avx, variant, &vx, y, |d2| d2.powf(-a)),
+                (false, true) => self.lanes::<true>(avx, variant, &vx, y, |d2| d2.powf(-a)),
             };
             for (l, o) in oc.iter_mut().enumerate() {
                 *o = r[l].unwrap_or_else(|| self.displacement([vx[l], y]));
@@ -235,11 +240,57 @@ impl MlsField {
         }
     }
 
-    /// One block of lanes; `None` for lanes that sit on a constraint. Sums
-    /// are kept as one array per moment so the lane loop vectorises.
+    /// One block of lanes; `None` for lanes that sit on a constraint (only
+    /// tested with `SNAP`). With
+    /// `avx` (the CPU has it) the same code is compiled for AVX: 8 lanes
+    /// fill one register per moment instead of two, and the same IEEE
+    /// operations (no FMA) give the same bits.
+    #[inline(always)]
+    fn lanes<const SNAP: bool>(
+        &self,
+        avx: bool,
+        variant: Mls,
+        vx: &[f32; LANES],
+        vy: f32,
+        weight: impl Fn(f32) -> f32,
+    ) -> [Option<[f32; 2]>; LANES] {
+        #[cfg(target_arch = "x86_64")]
+        if avx {
+            // SAFETY: `avx` is only true when the CPU supports AVX.
+            return unsafe { self.lanes_avx::<SNAP>(variant, vx, vy, weight) };
+        }
+        let _ = avx;
+        self.lanes_base::<SNAP>(variant, vx, vy, weight)
+    }
+
     // Not inlined: inlined into the chunk loop it stops vectorising (3× slower).
     #[inline(never)]
-    fn lanes(
+    fn lanes_base<const SNAP: bool>(
+        &self,
+        variant: Mls,
+        vx: &[f32; LANES],
+        vy: f32,
+        weight: impl Fn(f32) -> f32,
+    ) -> [Option<[f32; 2]>; LANES] {
+        self.lanes_body::<SNAP>(variant, vx, vy, weight)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline(never)]
+    unsafe fn lanes_avx<const SNAP: bool>(
+        &self,
+        variant: Mls,
+        vx: &[f32; LANES],
+        vy: f32,
+        weight: impl Fn(f32) -> f32,
+    ) -> [Option<[f32; 2]>; LANES] {
+        self.lanes_body::<SNAP>(variant, vx, vy, weight)
+    }
+
+    /// Sums are kept as one array per moment so the lane loop vectorises.
+    #[inline(always)]
+    fn lanes_body<const SNAP: bool>(
         &self,
         variant: Mls,
         vx: &[f32; LANES],
@@ -253,7 +304,9 @@ impl MlsField {
             for l in 0..LANES {
                 let dx = p[0] - vx[l];
                 let d2 = dx * dx + dy * dy;
-                snapped[l] |= d2 < SNAP2;
+                if SNAP {
+                    snapped[l] |= d2 < SNAP2;
+                }
                 let w = weight(d2);
                 // Same operations as `accumulate`, lane l.
                 let (wx, wy) = (w * dx, w * dy);
@@ -275,4 +328,12 @@ impl MlsField {
             (!snapped[l]).then(|| from_sums(variant, &std::array::from_fn(|i| a[i][l])))
         })
     }
+}
+
+/// The CPU has AVX (always false off x86-64).
+fn has_avx() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }
