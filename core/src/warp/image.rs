@@ -191,10 +191,12 @@ impl<'a, T: Sample> ImageView<'a, T> {
         self.layout.stride
     }
 
-    /// Element offset in [`Self::data`] of pixel (x, y), which must lie inside the bounds.
+    /// Element offset in [`Self::data`] of pixel (x, y), which must lie inside the bounds,
+    /// for `C` = [`Self::components`] (a constant, so no multiply).
     #[inline(always)]
-    pub fn offset(&self, x: i32, y: i32) -> usize {
-        self.layout.row_offset(y) + (x - self.layout.bounds.x0) as usize * self.layout.components
+    pub fn offset<const C: usize>(&self, x: i32, y: i32) -> usize {
+        debug_assert_eq!(C, self.layout.components);
+        self.layout.row_offset(y) + (x - self.layout.bounds.x0) as usize * C
     }
 
     /// Components of row `y` (inside the bounds), from x0 to x1.

@@ -24,11 +24,14 @@ fn fetch<T: Sample, const C: usize>(src: &ImageView<T>, x: i32, y: i32) -> [f32;
     std::array::from_fn(|c| row[c].to_f32())
 }
 
-/// `x.floor() as i32` for |x| < 2³¹ without a libm call (baseline x86-64
-/// has no SSE4.1 `roundps`); identical results in that range.
+/// `x.floor() as i32` for |x| < [`LIM`] (0 otherwise, NaN included)
+/// without a libm call (baseline x86-64 has no SSE4.1 `roundps`) and
+/// without the saturating conversion, which does not vectorise.
 #[inline(always)]
 pub fn ifloor(x: f32) -> i32 {
-    let i = x as i32;
+    let x = if x.abs() < LIM { x } else { 0.0 };
+    // SAFETY: x is finite and |x| < 10⁹ < 2³¹, so it truncates into range.
+    let i = unsafe { x.to_int_unchecked::<i32>() };
     i - ((i as f32) > x) as i32
 }
 
@@ -164,7 +167,6 @@ impl Block {
         for (l, d) in disp[..n].iter().enumerate() {
             let (sx, sy) = ((x0 + l as i32) as f32 + d[0], y as f32 + d[1]);
             let ok = sx.abs() < LIM && sy.abs() < LIM;
-            let (sx, sy) = if ok { (sx, sy) } else { (0.0, 0.0) };
             let (ix, iy) = (ifloor(sx), ifloor(sy));
             let inner = ix >= lo_x && ix < hi_x && iy >= lo_y && iy < hi_y;
             self.ix[l] = ix;
@@ -237,7 +239,7 @@ fn row_with<S: Sample, T: Sample, const C: usize>(
         for (px, l) in o.chunks_exact_mut(C).zip(0..BLOCK) {
             let (p, t) = ((b.ix[l], b.iy[l]), (b.tx[l], b.ty[l]));
             let v = match b.class[l] {
-                2 => inner(src, src.offset(p.0, p.1), t),
+                2 => inner(src, src.offset::<C>(p.0, p.1), t),
                 1 => edge(src, p, t),
                 _ => [0.0; C],
             };
