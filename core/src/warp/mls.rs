@@ -200,8 +200,33 @@ fn finish(variant: Mls, ds: [f32; 2], us: [f32; 2], b: &Pass2) -> [f32; 2] {
     ]
 }
 
-/// Lanes evaluated together by [`MlsField::displacement_row`].
-const LANES: usize = 8;
+/// Vector extension the lane loop is compiled for (detected at run time).
+/// The same IEEE operations (no FMA) give the same bits on each.
+#[derive(Clone, Copy, PartialEq)]
+enum Isa {
+    /// Baseline x86-64 (SSE2) or another architecture: 8 lanes in two
+    /// registers per moment.
+    Base,
+    /// AVX: 8 lanes, one register per moment.
+    Avx,
+    /// AVX-512: 16 lanes, one register per moment (32 registers, no spills).
+    Avx512,
+}
+
+impl Isa {
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx") {
+                return Isa::Avx;
+            }
+        }
+        Isa::Base
+    }
+}
 
 impl MlsField {
     /// Displacements at `(xs[j], y)` for all j; bit-identical to calling
@@ -214,25 +239,38 @@ impl MlsField {
             }
             return;
         };
-        let avx = has_avx();
+        match Isa::detect() {
+            Isa::Avx512 => self.row_in::<16>(Isa::Avx512, variant, xs, y, out),
+            isa => self.row_in::<8>(isa, variant, xs, y, out),
+        }
+    }
+
+    /// [`Self::displacement_row`] in blocks of `N` lanes.
+    fn row_in<const N: usize>(
+        &self,
+        isa: Isa,
+        variant: Mls,
+        xs: &[f32],
+        y: f32,
+        out: &mut [[f32; 2]],
+    ) {
         // d2 = dx² + dy² ≥ dy² in floats too, so a lane can only snap to a
         // constraint with dy² < SNAP2; most rows have none and skip the test.
         let snap = self.points.iter().any(|p| (p[1] - y) * (p[1] - y) < SNAP2);
-        for (xc, oc) in xs.chunks(LANES).zip(out.chunks_mut(LANES)) {
-            if xc.len() < LANES {
+        for (xc, oc) in xs.chunks(N).zip(out.chunks_mut(N)) {
+            if xc.len() < N {
                 for (o, &x) in oc.iter_mut().zip(xc) {
                     *o = self.displacement([x, y]);
                 }
                 continue;
             }
-            let mut vx = [0f32; LANES];
-            vx.copy_from_slice(xc);
+            let vx: [f32; N] = std::array::from_fn(|l| xc[l]);
             let a = self.alpha;
             let r = match (a == 1.0, snap) {
-                (true, false) => self.lanes::<false>(avx, variant, &vx, y, |d2| 1.0 / d2),
-                (true, true) => self.lanes::<true>(avx, variant, &vx, y, |d2| 1.0 / d2),
-                (false, false) => self.lanes::<false>(avx, variant, &vx, y, |d2| d2.powf(-a)),
-                (false, true) => self.lanes::<true>(avx, variant, &vx, y, |d2| d2.powf(-a)),
+                (true, false) => self.lanes::<false, N>(isa, variant, &vx, y, |d2| 1.0 / d2),
+                (true, true) => self.lanes::<true, N>(isa, variant, &vx, y, |d2| 1.0 / d2),
+                (false, false) => self.lanes::<false, N>(isa, variant, &vx, y, |d2| d2.powf(-a)),
+                (false, true) => self.lanes::<true, N>(isa, variant, &vx, y, |d2| d2.powf(-a)),
             };
             for (l, o) in oc.iter_mut().enumerate() {
                 *o = r[l].unwrap_or_else(|| self.displacement([vx[l], y]));
@@ -241,67 +279,80 @@ impl MlsField {
     }
 
     /// One block of lanes; `None` for lanes that sit on a constraint (only
-    /// tested with `SNAP`). With
-    /// `avx` (the CPU has it) the same code is compiled for AVX: 8 lanes
-    /// fill one register per moment instead of two, and the same IEEE
-    /// operations (no FMA) give the same bits.
+    /// tested with `SNAP`), compiled for `isa`.
     #[inline(always)]
-    fn lanes<const SNAP: bool>(
+    fn lanes<const SNAP: bool, const N: usize>(
         &self,
-        avx: bool,
+        isa: Isa,
         variant: Mls,
-        vx: &[f32; LANES],
+        vx: &[f32; N],
         vy: f32,
         weight: impl Fn(f32) -> f32,
-    ) -> [Option<[f32; 2]>; LANES] {
+    ) -> [Option<[f32; 2]>; N] {
         #[cfg(target_arch = "x86_64")]
-        if avx {
-            // SAFETY: `avx` is only true when the CPU supports AVX.
-            return unsafe { self.lanes_avx::<SNAP>(variant, vx, vy, weight) };
+        match isa {
+            // SAFETY: `Isa::detect` found the extension on this CPU.
+            Isa::Avx512 => return unsafe { self.lanes_avx512::<SNAP, N>(variant, vx, vy, weight) },
+            // SAFETY: as above.
+            Isa::Avx => return unsafe { self.lanes_avx::<SNAP, N>(variant, vx, vy, weight) },
+            Isa::Base => {}
         }
-        let _ = avx;
-        self.lanes_base::<SNAP>(variant, vx, vy, weight)
+        let _ = isa;
+        self.lanes_base::<SNAP, N>(variant, vx, vy, weight)
     }
 
     // Not inlined: inlined into the chunk loop it stops vectorising (3× slower).
     #[inline(never)]
-    fn lanes_base<const SNAP: bool>(
+    fn lanes_base<const SNAP: bool, const N: usize>(
         &self,
         variant: Mls,
-        vx: &[f32; LANES],
+        vx: &[f32; N],
         vy: f32,
         weight: impl Fn(f32) -> f32,
-    ) -> [Option<[f32; 2]>; LANES] {
-        self.lanes_body::<SNAP>(variant, vx, vy, weight)
+    ) -> [Option<[f32; 2]>; N] {
+        self.lanes_body::<SNAP, N>(variant, vx, vy, weight)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     #[inline(never)]
-    unsafe fn lanes_avx<const SNAP: bool>(
+    unsafe fn lanes_avx<const SNAP: bool, const N: usize>(
         &self,
         variant: Mls,
-        vx: &[f32; LANES],
+        vx: &[f32; N],
         vy: f32,
         weight: impl Fn(f32) -> f32,
-    ) -> [Option<[f32; 2]>; LANES] {
-        self.lanes_body::<SNAP>(variant, vx, vy, weight)
+    ) -> [Option<[f32; 2]>; N] {
+        self.lanes_body::<SNAP, N>(variant, vx, vy, weight)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    #[inline(never)]
+    unsafe fn lanes_avx512<const SNAP: bool, const N: usize>(
+        &self,
+        variant: Mls,
+        vx: &[f32; N],
+        vy: f32,
+        weight: impl Fn(f32) -> f32,
+    ) -> [Option<[f32; 2]>; N] {
+        self.lanes_body::<SNAP, N>(variant, vx, vy, weight)
     }
 
     /// Sums are kept as one array per moment so the lane loop vectorises.
     #[inline(always)]
-    fn lanes_body<const SNAP: bool>(
+    fn lanes_body<const SNAP: bool, const N: usize>(
         &self,
         variant: Mls,
-        vx: &[f32; LANES],
+        vx: &[f32; N],
         vy: f32,
         weight: impl Fn(f32) -> f32,
-    ) -> [Option<[f32; 2]>; LANES] {
-        let mut snapped = [false; LANES];
-        let mut a = [[0f32; LANES]; 12];
+    ) -> [Option<[f32; 2]>; N] {
+        let mut snapped = [false; N];
+        let mut a = [[0f32; N]; 12];
         for p in &self.points {
             let dy = p[1] - vy;
-            for l in 0..LANES {
+            for l in 0..N {
                 let dx = p[0] - vx[l];
                 let d2 = dx * dx + dy * dy;
                 if SNAP {
@@ -324,16 +375,65 @@ impl MlsField {
                 a[11][l] += wy * p[3];
             }
         }
-        std::array::from_fn(|l| {
-            (!snapped[l]).then(|| from_sums(variant, &std::array::from_fn(|i| a[i][l])))
-        })
+        let sums = per_lane(a);
+        std::array::from_fn(|l| (!snapped[l]).then(|| from_sums(variant, &sums[l])))
     }
 }
 
-/// The CPU has AVX (always false off x86-64).
-fn has_avx() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    return std::arch::is_x86_feature_detected!("avx");
-    #[cfg(not(target_arch = "x86_64"))]
-    false
+/// Moment arrays to per-lane sums. Taking `a` by value keeps the loop's
+/// array from being borrowed, so it stays in registers (else 12 stores per
+/// constraint).
+#[inline(never)]
+fn per_lane<const N: usize>(a: [[f32; N]; 12]) -> [Sums; N] {
+    std::array::from_fn(|l| std::array::from_fn(|i| a[i][l]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::warp::synth::body_scene;
+    use crate::warp::{prepare, WarpParams};
+
+    /// Every lane path this CPU can run gives the scalar bits.
+    #[test]
+    fn each_isa_matches_scalar_bitwise() {
+        let cons = body_scene(640, 360, 80, 0.1, 2).constraints;
+        let mut isas = vec![Isa::Base];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx") {
+                isas.push(Isa::Avx);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                isas.push(Isa::Avx512);
+            }
+        }
+        for variant in [Mls::Affine, Mls::Similarity, Mls::Rigid] {
+            for alpha in [1.0, 1.5] {
+                let p = WarpParams {
+                    variant,
+                    alpha,
+                    ..WarpParams::default()
+                };
+                let f = prepare(&p, &cons).unwrap();
+                let FieldKind::Mls(v) = f.kind else {
+                    unreachable!("80 constraints")
+                };
+                let (px, py) = (f.points[3][0], f.points[3][1]);
+                let mut xs: Vec<f32> = (0..53).map(|i| -9.75 + 12.5 * i as f32).collect();
+                xs[7] = px; // one lane on a constraint
+                for y in [py, 100.5, 200.25] {
+                    let want: Vec<[f32; 2]> = xs.iter().map(|&x| f.displacement([x, y])).collect();
+                    for &isa in &isas {
+                        let mut got = vec![[0f32; 2]; xs.len()];
+                        match isa {
+                            Isa::Avx512 => f.row_in::<16>(isa, v, &xs, y, &mut got),
+                            _ => f.row_in::<8>(isa, v, &xs, y, &mut got),
+                        }
+                        assert!(got == want, "{variant:?} α {alpha} y {y}: lanes differ");
+                    }
+                }
+            }
+        }
+    }
 }
