@@ -235,6 +235,27 @@ impl NodeGrid {
         [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)]
     }
 
+    /// [`Self::fine_at`] for pixels `x..x + out.len()` of row `y`, with the
+    /// row terms and the fine cell index carried along instead of redone.
+    fn fine_span(&self, x: i32, y: i32, out: &mut [[f32; 2]]) {
+        let (m, fnx, _) = self.fine_dims();
+        let (kf, fa0) = (self.kf, self.a0 * m);
+        let (j, ty) = cell(y, kf);
+        let (mut i, _) = cell(x, kf);
+        let row = &self.fine[(j - self.b0 * m) as usize * fnx..];
+        for (xi, o) in (x..).zip(out) {
+            if xi - i * kf == kf {
+                i += 1;
+            }
+            let tx = (xi - i * kf) as f32 / kf as f32;
+            let c = (i - fa0) as usize;
+            let (n00, n10, n01, n11) = (row[c], row[c + 1], row[c + fnx], row[c + fnx + 1]);
+            let c0 = [lerp(n00[0], n01[0], ty), lerp(n00[1], n01[1], ty)];
+            let c1 = [lerp(n10[0], n11[0], ty), lerp(n10[1], n11[1], ty)];
+            *o = [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)];
+        }
+    }
+
     /// The grid interpolated at constraint `p` (`[px, py, ux, uy]`) misses its
     /// displacement by more than [`REFINE_TOL`]; false outside the lattice.
     pub fn misses(&self, p: &[f32; 4]) -> bool {
@@ -298,23 +319,24 @@ impl NodeGrid {
             [lerp(n0[0], n1[0], ty), lerp(n0[1], n1[1], ty)]
         }));
         out.clear();
-        let mut x = x0;
+        out.resize((x1 - x0).max(0) as usize, [0.0; 2]);
+        // Cell by cell: spans of up to k pixels sharing a node pair.
+        let (mut a, _) = cell(x0, self.k);
+        let (mut x, mut rest) = (x0, &mut out[..]);
         while x < x1 {
-            let (a, _) = cell(x, self.k);
             let end = ((a + 1) * self.k).min(x1);
+            let (span, tail) = std::mem::take(&mut rest).split_at_mut((end - x) as usize);
             if self.refined(a, b) {
-                out.extend((x..end).map(|xi| self.fine_at(xi, y)));
+                self.fine_span(x, y, span);
             } else {
                 let i = (a - self.a0) as usize;
                 let (c0, c1) = (cols[i], cols[i + 1]);
-                let f = (x - a * self.k) as usize..(end - a * self.k) as usize;
-                out.extend(
-                    self.fracs[f]
-                        .iter()
-                        .map(|&tx| [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)]),
-                );
+                let f = &self.fracs[(x - a * self.k) as usize..];
+                for (o, &tx) in span.iter_mut().zip(f) {
+                    *o = [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)];
+                }
             }
-            x = end;
+            (x, rest, a) = (end, tail, a + 1);
         }
     }
 }
