@@ -258,13 +258,12 @@ impl MlsField {
         // constraint with dy² < SNAP2; most rows have none and skip the test.
         let snap = self.points.iter().any(|p| (p[1] - y) * (p[1] - y) < SNAP2);
         for (xc, oc) in xs.chunks(N).zip(out.chunks_mut(N)) {
-            if xc.len() < N {
-                for (o, &x) in oc.iter_mut().zip(xc) {
-                    *o = self.displacement([x, y]);
-                }
+            if xc.len() == 1 {
+                oc[0] = self.displacement([xc[0], y]);
                 continue;
             }
-            let vx: [f32; N] = std::array::from_fn(|l| xc[l]);
+            // A short last block repeats its last point in the spare lanes.
+            let vx: [f32; N] = std::array::from_fn(|l| xc[l.min(xc.len() - 1)]);
             let a = self.alpha;
             let r = match (a == 1.0, snap) {
                 (true, false) => self.lanes::<false, N>(isa, variant, &vx, y, |d2| 1.0 / d2),
