@@ -17,8 +17,6 @@ use std::time::Instant;
 pub enum Bench {
     /// Time the MLS warp (grid, exact, peer crate, copy, GPU) on a 1080p frame.
     Warp(WarpBench),
-    /// Time the body tracker per stage on a clip (synthetic 720×576 by default).
-    Track(crate::bench_track::TrackBench),
 }
 
 /// Options of `bench warp`.
@@ -42,7 +40,6 @@ pub struct WarpBench {
 pub fn run(cmd: &Bench) -> Result<(), String> {
     match cmd {
         Bench::Warp(opts) => warp(opts),
-        Bench::Track(opts) => crate::bench_track::run(opts),
     }
 }
 

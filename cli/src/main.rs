@@ -2,7 +2,6 @@
 //! tracking, reshaping, evaluation, the demo and benchmarks.
 
 mod bench;
-mod bench_track;
 mod demo_cmd;
 mod frames;
 mod model_cmd;

@@ -385,9 +385,9 @@ pub fn fit(
     }
 }
 
-/// Normal equations over pose and shape together (pose columns first; no shape prior): one
-/// keyframe's share of the joint shape solve, which adds the prior once.
-pub fn joint_normal(
+/// The shape block of the normal equations at a fixed pose (no shape prior): for the joint
+/// shape solve over keyframes, which sums these and adds the prior once.
+pub fn shape_normal(
     model: &BodyModel,
     shape: &[f64],
     pose: &Pose,
@@ -401,5 +401,10 @@ pub fn joint_normal(
         ..s.clone()
     };
     let (ne, _) = linearise(model, &rest, shape, pose, cam, target, &s, true);
-    (ne.h, ne.g, ne.cost)
+    let m = model.shape_count();
+    (
+        ne.h.view((POSE_DOFS, POSE_DOFS), (m, m)).into_owned(),
+        ne.g.rows(POSE_DOFS, m).into_owned(),
+        ne.cost,
+    )
 }

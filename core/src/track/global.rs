@@ -110,29 +110,6 @@ pub fn swapped(pose: &Pose, chain: usize) -> Option<Pose> {
     Some(p.clamped())
 }
 
-/// The depth mirror of a pose (reflection z → −z through the pelvis): the same silhouette under
-/// a scaled orthographic camera, with left and right exchanged. With the body's own mirror
-/// S_x = diag(−1, 1, 1) and M_z = diag(1, 1, −1), the root becomes M_z·R·S_x =
-/// exp((−ω_x, −ω_y, ω_z))·R_y(π) and every joint S_x·R·S_x (Euler y and z angles negated, limb
-/// pairs exchanged).
-pub fn depth_mirror(pose: &Pose) -> Pose {
-    use nalgebra::{UnitQuaternion, Vector3};
-    let mut p = swapped(pose, 0).expect("arms pair");
-    p = swapped(&p, 2).expect("legs pair");
-    for name in ["spine.y", "spine.z", "neck.y", "neck.z"] {
-        let d = Pose::dof(name).expect("known DOF");
-        p.0[d] = -p.0[d];
-    }
-    let w = Vector3::new(-pose.0[3], -pose.0[4], pose.0[5]);
-    let r = UnitQuaternion::from_scaled_axis(w)
-        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI);
-    let c = r.scaled_axis();
-    p.0[3] = c.x;
-    p.0[4] = c.y;
-    p.0[5] = c.z;
-    p.clamped()
-}
-
 /// Particle search over one chain, lower `score` is better; returns the best pose and score
 /// (the input pose and its mirror swap are particles, so the result never gets worse). The swap
 /// is charged `swap_margin`.
@@ -142,9 +119,8 @@ pub fn search_chain(
     particles: usize,
     seed: u64,
     swap_margin: f64,
-    score: &(dyn Fn(&Pose) -> f64 + Sync),
+    score: &dyn Fn(&Pose) -> f64,
 ) -> (Pose, f64) {
-    use rayon::prelude::*;
     let idx = dof_indices(&CHAINS[chain]);
     let mut best = (*pose, score(pose));
     if let Some(p) = swapped(pose, chain) {
@@ -157,18 +133,13 @@ pub fn search_chain(
     for (round, sigma) in [0.6f64, 0.3, 0.12].into_iter().enumerate() {
         let normal = Normal::new(0.0, sigma).expect("valid normal");
         let centre = best.0;
-        let round_particles: Vec<Pose> = (0..particles / (round + 1))
-            .map(|_| {
-                let mut p = centre;
-                for &d in &idx {
-                    p.0[d] += normal.sample(&mut rng);
-                }
-                p.clamped()
-            })
-            .collect();
-        // Scored in parallel; the first of equal scores wins, as in a serial scan.
-        let scored: Vec<f64> = round_particles.par_iter().map(score).collect();
-        for (p, x) in round_particles.into_iter().zip(scored) {
+        for _ in 0..particles / (round + 1) {
+            let mut p = centre;
+            for &d in &idx {
+                p.0[d] += normal.sample(&mut rng);
+            }
+            let p = p.clamped();
+            let x = score(&p);
             if x < best.1 {
                 best = (p, x);
             }

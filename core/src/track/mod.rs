@@ -13,7 +13,7 @@ pub mod mask;
 pub mod smooth;
 
 use crate::camera::Camera;
-use crate::model::{BodyModel, Pose, POSE_DOFS};
+use crate::model::{BodyModel, Pose};
 use crate::render::{self, NO_TRIANGLE};
 use crate::trackfile::{FrameTrack, Track, ViewFit};
 use fit::{FitSettings, FrameTarget, ModelView, SurfaceObs};
@@ -168,7 +168,6 @@ impl Clip<'_> {
         shape: &[f64],
         start: &Pose,
         prev: Option<&ModelView>,
-        global: bool,
         timings: &mut Timings,
     ) -> FrameFit {
         let obs = prev.map(|v| self.observations(t, v)).unwrap_or_default();
@@ -189,13 +188,6 @@ impl Clip<'_> {
             false,
         );
         timings.local += t0.elapsed().as_secs_f64();
-        if !global {
-            return FrameFit {
-                pose: r.pose,
-                error: r.error,
-                view: r.view,
-            };
-        }
         let t1 = Instant::now();
         let errors = global::chain_errors(self.model, &r.view, &self.mattes[t]);
         let rest = self.model.rest_shape(shape);
@@ -264,157 +256,78 @@ impl Clip<'_> {
             let start = match t {
                 0 => *first,
                 1 => out[0].pose,
-                _ => kinematics::predict(&out[t - 2].pose, &out[t - 1].pose, 0.5),
+                _ => {
+                    // Constant-velocity prediction of the root translation.
+                    let (a, b) = (&out[t - 2].pose, &out[t - 1].pose);
+                    let mut p = *b;
+                    for d in 0..3 {
+                        p.0[d] += b.0[d] - a.0[d];
+                    }
+                    p
+                }
             };
             let prev = out.last().map(|f| &f.view);
-            let f = self.fit_frame(t, shape, &start, prev, true, timings);
+            let f = self.fit_frame(t, shape, &start, prev, timings);
             out.push(f);
         }
         progress(stage, n, n);
         Ok(out)
     }
 
-    /// The start pose among candidates for frame 0: each is fitted and, with its depth mirror
-    /// (alike in silhouette), tracked locally through the first `INIT_FRAMES`; the lowest summed global score wins (the feature
-    /// residuals tell a body turning one way from its mirror image turning the other), ties
-    /// going to facing the camera in every frame.
-    fn choose_start(
-        &self,
-        shape: &[f64],
-        candidates: &[Pose],
-        timings: &mut Timings,
-    ) -> Option<Pose> {
-        let rest = self.model.rest_shape(shape);
-        let n = self.mattes.len().min(INIT_FRAMES);
-        let t0 = Instant::now();
-        let mut hypotheses = Vec::new();
-        for c in candidates {
-            let f = self.fit_frame(0, shape, c, None, true, timings);
-            let m = global::depth_mirror(&f.pose);
-            hypotheses.push(f);
-            hypotheses.push(FrameFit {
-                view: fit::model_view(self.model, &rest, &m, &self.cam),
-                pose: m,
-                error: 0.0,
-            });
-        }
-        let best = hypotheses
-            .into_iter()
-            .map(|first| {
-                let mut score = global::xor(&first.view, &self.mattes[0]) as f64
-                    - init::facing_bonus(&first.pose, &self.mattes[0]);
-                let mut fits = vec![first];
-                for t in 1..n {
-                    let start = match t {
-                        1 => fits[0].pose,
-                        _ => kinematics::predict(&fits[t - 2].pose, &fits[t - 1].pose, 0.5),
-                    };
-                    let prev = &fits[t - 1].view;
-                    let obs = self.observations(t, prev);
-                    let f = self.fit_frame(t, shape, &start, Some(prev), false, timings);
-                    score += self.global_score(&rest, &f.pose, t, &obs)
-                        - init::facing_bonus(&f.pose, &self.mattes[t]);
-                    fits.push(f);
-                }
-                (score, fits[0].pose)
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map(|b| b.1);
-        timings.keyframes += t0.elapsed().as_secs_f64();
-        best
-    }
-
-    /// The shape on keyframes (paper §4.2: Eq. 2 over all keyframes, the pose of each fixed at
-    /// its tracked value): Levenberg-Marquardt on Λ with the Mahalanobis prior added once; a
-    /// step is kept only when the summed energy, re-linearised with fresh correspondences,
-    /// goes down.
+    /// Shape and pose together on keyframes (block coordinate descent: poses, then a
+    /// Gauss-Newton step on the shape over all keyframes, with the Mahalanobis prior).
     fn solve_shape(
         &self,
-        poses: &[Pose],
+        poses: &mut [Pose],
         keys: &[usize],
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<f64>, TrackerError> {
-        use nalgebra::{DMatrix, DVector};
-        use rayon::prelude::*;
         let m = self.model.shape_count();
-        let s = &self.opts.fit;
-        let w2 = s.w_shape_prior * s.w_shape_prior;
-        let lin = |shape: &[f64], poses: &[Pose]| -> Vec<(DMatrix<f64>, DVector<f64>, f64)> {
-            keys.par_iter()
-                .map(|&k| {
-                    let target = FrameTarget {
-                        matte: &self.mattes[k],
-                        contour: &self.contours[k],
-                        features: &[],
-                        previous: None,
-                    };
-                    fit::joint_normal(self.model, shape, &poses[k], &self.cam, &target, s)
-                })
-                .collect()
-        };
-        let total = |shape: &[f64], n: &[(DMatrix<f64>, DVector<f64>, f64)]| {
-            n.iter().map(|x| x.2).sum::<f64>() + w2 * shape.iter().map(|l| l * l).sum::<f64>()
-        };
         let mut shape = vec![0.0; m];
-        let t0 = Instant::now();
-        let mut normals = lin(&shape, poses);
-        let mut cost = total(&shape, &normals);
-        let mut mu = 1e-3;
-        for round in 0..SHAPE_ROUNDS {
-            if !progress("keyframes", round, SHAPE_ROUNDS) {
+        let s = &self.opts.fit;
+        for round in 0..3 {
+            if !progress("keyframes", round, 3) {
                 return Err(TrackerError::Aborted);
             }
-            let np = POSE_DOFS;
-            let mut sm = DMatrix::<f64>::identity(m, m) * w2;
-            let mut sg = DVector::from_iterator(m, shape.iter().map(|l| l * w2));
-            for (h, g, _) in &normals {
-                sm += h.view((np, np), (m, m));
-                sg += g.rows(np, m);
+            let t0 = Instant::now();
+            let mut h =
+                nalgebra::DMatrix::<f64>::identity(m, m) * (s.w_shape_prior * s.w_shape_prior);
+            let mut g = nalgebra::DVector::from_iterator(
+                m,
+                shape.iter().map(|l| l * s.w_shape_prior * s.w_shape_prior),
+            );
+            for &k in keys {
+                let target = FrameTarget {
+                    matte: &self.mattes[k],
+                    contour: &self.contours[k],
+                    features: &[],
+                    previous: None,
+                };
+                poses[k] =
+                    fit::fit(self.model, &shape, &poses[k], &self.cam, &target, s, false).pose;
+                let (hk, gk, _) =
+                    fit::shape_normal(self.model, &shape, &poses[k], &self.cam, &target, s);
+                h += hk;
+                g += gk;
             }
             for d in 0..m {
-                sm[(d, d)] *= 1.0 + mu;
+                h[(d, d)] *= 1.0 + 1e-3;
             }
-            let Some(ds) = sm.cholesky().map(|c| c.solve(&(-sg))) else {
-                mu *= 10.0;
-                continue;
-            };
-            let new_shape: Vec<f64> = shape
-                .iter()
-                .zip(ds.iter())
-                .map(|(l, d)| (l + d).clamp(-3.0, 3.0))
-                .collect();
-            let new_normals = lin(&new_shape, poses);
-            let new_cost = total(&new_shape, &new_normals);
-            if new_cost < cost {
-                let gain = (cost - new_cost) / cost.max(1e-12);
-                shape = new_shape;
-                normals = new_normals;
-                cost = new_cost;
-                mu = (mu * 0.3).max(1e-7);
-                if gain < 1e-4 {
-                    break;
-                }
-            } else {
-                mu *= 10.0;
-                if mu > 1e4 {
-                    break;
+            if let Some(step) = h.cholesky().map(|c| c.solve(&(-g))) {
+                for (l, d) in shape.iter_mut().zip(step.iter()) {
+                    *l = (*l + d).clamp(-3.0, 3.0);
                 }
             }
+            timings.keyframes += t0.elapsed().as_secs_f64();
         }
-        timings.keyframes += t0.elapsed().as_secs_f64();
-        progress("keyframes", SHAPE_ROUNDS, SHAPE_ROUNDS);
+        progress("keyframes", 3, 3);
         Ok(shape)
     }
 }
 
-/// Levenberg-Marquardt rounds of the keyframe shape solve.
-const SHAPE_ROUNDS: usize = 15;
-
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
-/// Frames each facing candidate is tracked through before one is chosen.
-const INIT_FRAMES: usize = 6;
 
 /// Keyframes spread evenly over the clip.
 pub fn keyframes(n: usize, count: usize) -> Vec<usize> {
@@ -465,25 +378,30 @@ pub fn track(
         cam,
         opts,
     };
-    let mean = vec![0.0; model.shape_count()];
-    let n_cand = candidates.len().min(INIT_CANDIDATES);
-    let pose0 = clip
-        .choose_start(&mean, &candidates[..n_cand], &mut timings)
+    // The best few facing directions, each fitted locally and globally; the lowest XOR wins.
+    let mean_shape = vec![0.0; model.shape_count()];
+    let pose0 = candidates
+        .iter()
+        .take(INIT_CANDIDATES)
+        .map(|c| {
+            let f = clip.fit_frame(0, &mean_shape, c, None, &mut timings);
+            let score =
+                global::xor(&f.view, &mattes[0]) as f64 - init::facing_bonus(&f.pose, &mattes[0]);
+            (score, f.pose)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|b| b.1)
         .ok_or(TrackerError::EmptyMatte { index: 0 })?;
+    let mean = vec![0.0; model.shape_count()];
     let first = clip.pass(&mean, &pose0, progress, "initial pass", &mut timings)?;
     let shape = if opts.solve_shape {
-        let poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
+        let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
         let keys = keyframes(n, opts.keyframes);
-        clip.solve_shape(&poses, &keys, progress, &mut timings)?
+        clip.solve_shape(&mut poses, &keys, progress, &mut timings)?
     } else {
-        mean.clone()
+        mean
     };
-    // Every frame again with the solved shape, unless the keyframes kept the mean.
-    let fits = if shape == mean {
-        first
-    } else {
-        clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?
-    };
+    let fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
     let mut track = Track::new(
         model.hash(),
         vec![clip.cam.clone()],
