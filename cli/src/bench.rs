@@ -17,6 +17,8 @@ use std::time::Instant;
 pub enum Bench {
     /// Time the MLS warp (grid, exact, peer crate, copy, GPU) on a 1080p frame.
     Warp(WarpBench),
+    /// Time the body tracker per stage on a clip (synthetic 720×576 by default).
+    Track(crate::bench_track::TrackBench),
 }
 
 /// Options of `bench warp`.
@@ -40,11 +42,12 @@ pub struct WarpBench {
 pub fn run(cmd: &Bench) -> Result<(), String> {
     match cmd {
         Bench::Warp(opts) => warp(opts),
+        Bench::Track(opts) => crate::bench_track::run(opts),
     }
 }
 
 /// Process CPU time (all threads) in ms, from /proc/self/stat (Linux).
-fn cpu_ms() -> Option<f64> {
+pub(crate) fn cpu_ms() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     // Fields after the parenthesised command name; utime, stime are 14, 15.
     let rest = stat.rsplit_once(')')?.1;

@@ -2,6 +2,7 @@
 //! tracking, reshaping, evaluation, the demo and benchmarks.
 
 mod bench;
+mod bench_track;
 mod demo_cmd;
 mod frames;
 mod model_cmd;

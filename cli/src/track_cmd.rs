@@ -85,9 +85,9 @@ fn load_matte(p: &Path) -> Result<(usize, usize, Vec<u8>), String> {
     Ok((img.width() as usize, img.height() as usize, a))
 }
 
-pub fn run_track(a: TrackArgs) -> Result<(), String> {
-    let model = crate::model_cmd::load(a.model.as_ref())?;
-    let files = list_images(&a.frames)?;
+/// Frames (grey) and their mattes from two folders of PNGs with the same file names.
+pub fn load_clip(frames: &Path, masks: &Path) -> Result<(Vec<Gray>, Vec<Mask>), String> {
+    let files = list_images(frames)?;
     let mut grays = Vec::new();
     let mut mattes = Vec::new();
     for f in &files {
@@ -97,7 +97,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         let (w, h) = (img.width() as usize, img.height() as usize);
         grays.push(Gray::from_rgb8(w, h, img.as_raw()));
         let name = f.file_name().expect("a file");
-        let mp = a.masks.join(name);
+        let mp = masks.join(name);
         if !mp.is_file() {
             return Err(format!(
                 "missing matte {} for frame {}",
@@ -114,6 +114,12 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         }
         mattes.push(Mask::from_alpha(w, h, &alpha));
     }
+    Ok((grays, mattes))
+}
+
+pub fn run_track(a: TrackArgs) -> Result<(), String> {
+    let model = crate::model_cmd::load(a.model.as_ref())?;
+    let (grays, mattes) = load_clip(&a.frames, &a.masks)?;
     let opts = TrackOptions {
         keyframes: a.keyframes,
         ..Default::default()
@@ -144,9 +150,9 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         "{}",
         serde_json::json!({
             "out": a.out,
-            "frames": files.len(),
+            "frames": grays.len(),
             "seconds": t0.elapsed().as_secs_f64(),
-            "seconds_per_frame": t0.elapsed().as_secs_f64() / files.len() as f64,
+            "seconds_per_frame": t0.elapsed().as_secs_f64() / grays.len() as f64,
             "stages": timings,
         })
     );

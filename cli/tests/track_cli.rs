@@ -115,3 +115,24 @@ fn missing_inputs_are_named() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/frames"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn bench_track_reports_seconds_per_frame_per_stage() {
+    let out = run(&[
+        "bench", "track", "--json", "--count", "3", "--size", "200x150",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames"], 3);
+    assert_eq!(v["size"], serde_json::json!([200, 150]));
+    let stages = &v["stages_seconds_per_frame"];
+    for s in ["features", "keyframes", "local", "global"] {
+        assert!(stages[s].as_f64().is_some(), "stage {s} missing: {v}");
+    }
+    assert!(stages["local"].as_f64().unwrap() > 0.0);
+    assert!(v["seconds_per_frame"].as_f64().unwrap() > 0.0);
+}
