@@ -140,36 +140,7 @@ fn dispatch(action: &str, effect: Effect, in_args: PropSet, out_args: PropSet) -
 }
 
 fn describe(effect: Effect) -> ofx::Result<i32> {
-    let p = effect.props()?;
-    p.set_str(k::kOfxPropLabel, 0, "Body Reshape")?;
-    p.set_str(k::kOfxImageEffectPluginPropGrouping, 0, "Transform")?;
-    p.set_str(k::kOfxPropPluginDescription, 0, DESCRIPTION)?;
-    p.set_names(
-        k::kOfxImageEffectPropSupportedContexts,
-        &[
-            k::kOfxImageEffectContextFilter,
-            k::kOfxImageEffectContextGeneral,
-        ],
-    )?;
-    p.set_names(
-        k::kOfxImageEffectPropSupportedPixelDepths,
-        &[
-            k::kOfxBitDepthByte,
-            k::kOfxBitDepthShort,
-            k::kOfxBitDepthFloat,
-        ],
-    )?;
-    p.set_int(k::kOfxImageEffectPluginPropSingleInstance, 0, 0)?;
-    p.set_int(k::kOfxImageEffectPluginPropHostFrameThreading, 0, 0)?;
-    p.set_names(
-        k::kOfxImageEffectPluginRenderThreadSafety,
-        &[k::kOfxImageEffectRenderFullySafe],
-    )?;
-    p.set_int(k::kOfxImageEffectPropSupportsMultiResolution, 0, 1)?;
-    p.set_int(k::kOfxImageEffectPropSupportsTiles, 0, 1)?;
-    p.set_int(k::kOfxImageEffectPropTemporalClipAccess, 0, 0)?;
-    p.set_int(k::kOfxImageEffectPropSupportsMultipleClipDepths, 0, 0)?;
-    p.set_int(k::kOfxImageEffectPropSupportsMultipleClipPARs, 0, 0)?;
+    ofx::describe_effect(effect, "Body Reshape", DESCRIPTION, false)?;
     Ok(stat::OK)
 }
 

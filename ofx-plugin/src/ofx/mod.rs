@@ -152,6 +152,52 @@ pub fn define_file_path(
     Ok(p)
 }
 
+/// The describe properties both nodes share: label, grouping, description, the Filter and
+/// General contexts, 8/16-bit and float, fully thread-safe rendering with tiles and
+/// multi-resolution; `temporal`: the node reads clip images at other times.
+pub fn describe_effect(
+    effect: Effect,
+    label: &str,
+    description: &str,
+    temporal: bool,
+) -> Result<()> {
+    let p = effect.props()?;
+    p.set_str(ofx::kOfxPropLabel, 0, label)?;
+    p.set_str(ofx::kOfxImageEffectPluginPropGrouping, 0, "Transform")?;
+    p.set_str(ofx::kOfxPropPluginDescription, 0, description)?;
+    p.set_names(
+        ofx::kOfxImageEffectPropSupportedContexts,
+        &[
+            ofx::kOfxImageEffectContextFilter,
+            ofx::kOfxImageEffectContextGeneral,
+        ],
+    )?;
+    p.set_names(
+        ofx::kOfxImageEffectPropSupportedPixelDepths,
+        &[
+            ofx::kOfxBitDepthByte,
+            ofx::kOfxBitDepthShort,
+            ofx::kOfxBitDepthFloat,
+        ],
+    )?;
+    p.set_int(ofx::kOfxImageEffectPluginPropSingleInstance, 0, 0)?;
+    p.set_int(ofx::kOfxImageEffectPluginPropHostFrameThreading, 0, 0)?;
+    p.set_names(
+        ofx::kOfxImageEffectPluginRenderThreadSafety,
+        &[ofx::kOfxImageEffectRenderFullySafe],
+    )?;
+    p.set_int(ofx::kOfxImageEffectPropSupportsMultiResolution, 0, 1)?;
+    p.set_int(ofx::kOfxImageEffectPropSupportsTiles, 0, 1)?;
+    p.set_int(
+        ofx::kOfxImageEffectPropTemporalClipAccess,
+        0,
+        temporal as i32,
+    )?;
+    p.set_int(ofx::kOfxImageEffectPropSupportsMultipleClipDepths, 0, 0)?;
+    p.set_int(ofx::kOfxImageEffectPropSupportsMultipleClipPARs, 0, 0)?;
+    Ok(())
+}
+
 /// A push button; pressing it sends kOfxActionInstanceChanged with its name.
 pub fn define_button(params: &ParamSet, name: &str, label: &str, hint: &str) -> Result<PropSet> {
     let p = params.define(ofx::kOfxParamTypePushButton, name)?;
