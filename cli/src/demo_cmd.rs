@@ -369,7 +369,11 @@ struct Summary<'a> {
 
 impl Summary<'_> {
     fn text(&self) -> String {
-        let o = self.out.display();
+        let shown = self.out.display().to_string();
+        let o = match shown.trim_end_matches('/') {
+            "" => "/",
+            t => t,
+        };
         let ev = self.ev;
         let t = self.timings;
         let n = self.frames as f64;
