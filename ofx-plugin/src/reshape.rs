@@ -90,38 +90,20 @@ fn label(a: Attribute) -> String {
 }
 
 fn dispatch(action: &str, effect: Effect, in_args: PropSet, out_args: PropSet) -> ofx::Result<i32> {
-    let action_bytes = action.as_bytes();
-    let is = |name: &[u8]| &name[..name.len() - 1] == action_bytes;
-    if is(k::kOfxActionLoad) {
-        sys::load_suites()?;
-        Ok(stat::OK)
-    } else if is(k::kOfxActionUnload) {
-        sys::unload_suites();
-        Ok(stat::OK)
-    } else if is(k::kOfxActionDescribe) {
+    let is = |name: &[u8]| ofx::is_name(name, action);
+    if let Some(r) = ofx::common_action(action, effect, &in_args, &out_args, Instance::new) {
+        return r;
+    }
+    if is(k::kOfxActionDescribe) {
         describe(effect)
     } else if is(k::kOfxImageEffectActionDescribeInContext) {
         describe_in_context(effect, &in_args)
-    } else if is(k::kOfxActionCreateInstance) {
-        let inst = Instance::new(effect)?;
-        sys::set_instance_data(effect, inst)?;
-        Ok(stat::OK)
-    } else if is(k::kOfxActionDestroyInstance) {
-        sys::take_instance_data::<Instance>(effect)?;
-        Ok(stat::OK)
     } else if is(k::kOfxImageEffectActionRender) {
         sys::with_instance_data(effect, |i: &Instance| i.render(effect, &in_args))
     } else if is(k::kOfxImageEffectActionIsIdentity) {
         sys::with_instance_data(effect, |i: &Instance| {
             i.is_identity(effect, &in_args, &out_args)
         })
-    } else if is(k::kOfxImageEffectActionGetRegionOfDefinition) {
-        let time = in_args.get_double(k::kOfxPropTime, 0)?;
-        let rod = effect
-            .clip(k::kOfxImageEffectSimpleSourceClipName)?
-            .region_of_definition(time)?;
-        out_args.set_doubles(k::kOfxImageEffectPropRegionOfDefinition, &rod)?;
-        Ok(stat::OK)
     } else if is(k::kOfxImageEffectActionGetRegionsOfInterest) {
         sys::with_instance_data(effect, |i: &Instance| {
             i.regions_of_interest(effect, &in_args, &out_args)
@@ -654,30 +636,17 @@ fn blend<T: Sample>(
     invert: bool,
 ) {
     let c = src.components();
-    let sb = src.bounds();
-    let w = T::WHITE;
     for (y, row) in dst.rows_mut(window) {
         for (i, px) in row.chunks_mut(c).enumerate() {
             let x = window.x0 + i as i32;
             let mut m = mix;
             if let Some(mv) = mask {
-                let b = mv.bounds();
-                let a = if x >= b.x0 && x < b.x1 && y >= b.y0 && y < b.y1 {
-                    let mc = mv.components();
-                    mv.row(y)[(x - b.x0) as usize * mc + mc - 1].to_f32() / w
-                } else {
-                    0.0
-                };
+                let a = mv.component_or_zero(x, y, mv.components() - 1) / T::WHITE;
                 let a = a.clamp(0.0, 1.0);
                 m *= if invert { 1.0 - a } else { a };
             }
-            let inside = x >= sb.x0 && x < sb.x1 && y >= sb.y0 && y < sb.y1;
             for (ch, v) in px.iter_mut().enumerate() {
-                let s = if inside {
-                    src.row(y)[(x - sb.x0) as usize * c + ch].to_f32()
-                } else {
-                    0.0
-                };
+                let s = src.component_or_zero(x, y, ch);
                 *v = T::from_f32(s + (v.to_f32() - s) * m);
             }
         }

@@ -65,36 +65,19 @@ const FETCH_SHARE: f64 = 0.1;
 
 fn dispatch(action: &str, effect: Effect, in_args: PropSet, out_args: PropSet) -> ofx::Result<i32> {
     let is = |name: &[u8]| is_name(name, action);
-    if is(k::kOfxActionLoad) {
-        sys::load_suites()?;
-        Ok(stat::OK)
-    } else if is(k::kOfxActionUnload) {
-        sys::unload_suites();
-        Ok(stat::OK)
-    } else if is(k::kOfxActionDescribe) {
+    if let Some(r) = ofx::common_action(action, effect, &in_args, &out_args, Instance::new) {
+        return r;
+    }
+    if is(k::kOfxActionDescribe) {
         describe(effect)
     } else if is(k::kOfxImageEffectActionDescribeInContext) {
         describe_in_context(effect, &in_args)
-    } else if is(k::kOfxActionCreateInstance) {
-        let inst = Instance::new(effect)?;
-        sys::set_instance_data(effect, inst)?;
-        Ok(stat::OK)
-    } else if is(k::kOfxActionDestroyInstance) {
-        sys::take_instance_data::<Instance>(effect)?;
-        Ok(stat::OK)
     } else if is(k::kOfxImageEffectActionRender) {
         sys::with_instance_data(effect, |i: &Instance| i.render(effect, &in_args))
     } else if is(k::kOfxImageEffectActionIsIdentity) {
         sys::with_instance_data(effect, |i: &Instance| {
             i.is_identity(effect, &in_args, &out_args)
         })
-    } else if is(k::kOfxImageEffectActionGetRegionOfDefinition) {
-        let time = in_args.get_double(k::kOfxPropTime, 0)?;
-        let rod = effect
-            .clip(k::kOfxImageEffectSimpleSourceClipName)?
-            .region_of_definition(time)?;
-        out_args.set_doubles(k::kOfxImageEffectPropRegionOfDefinition, &rod)?;
-        Ok(stat::OK)
     } else if is(k::kOfxImageEffectActionGetClipPreferences) {
         crate::reshape::clip_preferences(effect, &out_args)
     } else if is(k::kOfxActionInstanceChanged) {

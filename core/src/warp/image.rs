@@ -205,6 +205,17 @@ impl<'a, T: Sample> ImageView<'a, T> {
         let o = self.layout.row_offset(y);
         &self.data[o..o + self.layout.bounds.width() * self.layout.components]
     }
+
+    /// Component `ch` of pixel (x, y) as f32; 0 outside the bounds (transparent black, the OFX
+    /// convention outside an image's region of definition).
+    #[inline]
+    pub fn component_or_zero(&self, x: i32, y: i32, ch: usize) -> f32 {
+        let b = self.layout.bounds;
+        if x < b.x0 || x >= b.x1 || y < b.y0 || y >= b.y1 {
+            return 0.0;
+        }
+        self.row(y)[(x - b.x0) as usize * self.layout.components + ch].to_f32()
+    }
 }
 
 /// Mutable view of an image (the render destination).

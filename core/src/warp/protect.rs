@@ -152,7 +152,6 @@ pub fn pin_background<T: Sample>(
 ) {
     let [x0, y0, x1, y1, feather] = falloff;
     let c = src.components();
-    let sb = src.bounds();
     for (y, row) in dst.rows_mut(window) {
         let yc = (y as f32 + 0.5) / scale[1];
         let dy = (y0 - yc).max(yc - y1).max(0.0);
@@ -165,13 +164,8 @@ pub fn pin_background<T: Sample>(
             }
             let t = (d / feather).min(1.0);
             let keep = t * t * (3.0 - 2.0 * t);
-            let inside = x >= sb.x0 && x < sb.x1 && y >= sb.y0 && y < sb.y1;
             for (ch, v) in px.iter_mut().enumerate() {
-                let s = if inside {
-                    src.row(y)[(x - sb.x0) as usize * c + ch].to_f32()
-                } else {
-                    0.0
-                };
+                let s = src.component_or_zero(x, y, ch);
                 *v = T::from_f32(if keep >= 1.0 {
                     s
                 } else {

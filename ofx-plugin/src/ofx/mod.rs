@@ -152,6 +152,40 @@ pub fn define_file_path(
     Ok(p)
 }
 
+/// The actions every node answers alike, or `None` for the others: load and unload (the host
+/// suites), create and destroy (the instance data `make` builds), and the region of definition
+/// (the Source's: the nodes warp or pass the frame, never grow it).
+pub fn common_action<I: Send + Sync + 'static>(
+    action: &str,
+    effect: Effect,
+    in_args: &PropSet,
+    out_args: &PropSet,
+    make: impl FnOnce(Effect) -> Result<I>,
+) -> Option<Result<ofx::OfxStatus>> {
+    let is = |name: &[u8]| is_name(name, action);
+    let ok = |r: Result<()>| Some(r.map(|()| stat::OK));
+    if is(ofx::kOfxActionLoad) {
+        ok(sys::load_suites())
+    } else if is(ofx::kOfxActionUnload) {
+        sys::unload_suites();
+        ok(Ok(()))
+    } else if is(ofx::kOfxActionCreateInstance) {
+        ok(make(effect).and_then(|i| sys::set_instance_data(effect, i)))
+    } else if is(ofx::kOfxActionDestroyInstance) {
+        ok(sys::take_instance_data::<I>(effect))
+    } else if is(ofx::kOfxImageEffectActionGetRegionOfDefinition) {
+        ok((|| {
+            let time = in_args.get_double(ofx::kOfxPropTime, 0)?;
+            let rod = effect
+                .clip(ofx::kOfxImageEffectSimpleSourceClipName)?
+                .region_of_definition(time)?;
+            out_args.set_doubles(ofx::kOfxImageEffectPropRegionOfDefinition, &rod)
+        })())
+    } else {
+        None
+    }
+}
+
 /// The describe properties both nodes share: label, grouping, description, the Filter and
 /// General contexts, 8/16-bit and float, fully thread-safe rendering with tiles and
 /// multi-resolution; `temporal`: the node reads clip images at other times.
