@@ -5,7 +5,7 @@ use crate::frames::{self, Format, Frame, Pixels};
 use crate::progress;
 use bodyreshape_core::edit::overlay::{draw_points, SOURCE_RGB, TARGET_RGB};
 use bodyreshape_core::edit::{constraint_vertices, constraints_for_frame, FrameEdit};
-use bodyreshape_core::model::{default_fixed, Attribute, BodyModel, Edit};
+use bodyreshape_core::model::{Attribute, BodyModel, Edit};
 use bodyreshape_core::trackfile::Track;
 use bodyreshape_core::warp::image::{ImageView, ImageViewMut, Sample};
 use bodyreshape_core::warp::protect::pin_background;
@@ -125,18 +125,7 @@ fn parse_set(s: &str) -> Result<(Attribute, f64), String> {
 
 /// The edit of `set` with the default holds (see `--fix`), plus `fix`, minus `free`.
 pub fn edit_of(set: &[(Attribute, f64)], fix: &[Attribute], free: &[Attribute]) -> Edit {
-    let mut e = Edit {
-        delta: [0.0; 7],
-        fixed: [false; 7],
-    };
-    for &(a, v) in set {
-        e.delta[a.index()] += v;
-    }
-    for &(a, _) in set {
-        for f in default_fixed(a) {
-            e.fixed[f.index()] = e.delta[f.index()] == 0.0;
-        }
-    }
+    let mut e = Edit::with_default_holds(set);
     fix.iter().for_each(|a| e.fixed[a.index()] = true);
     free.iter().for_each(|a| e.fixed[a.index()] = false);
     e

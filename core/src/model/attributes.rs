@@ -31,13 +31,23 @@ pub struct Edit {
 impl Edit {
     /// Change one attribute, holding the paper's suggested companions fixed.
     pub fn single(attr: Attribute, amount: f64) -> Edit {
+        Edit::with_default_holds(&[(attr, amount)])
+    }
+
+    /// Change several attributes (amounts of a repeated attribute add up), holding each one's
+    /// suggested companions ([`default_fixed`]) fixed unless they are edited themselves.
+    pub fn with_default_holds(changes: &[(Attribute, f64)]) -> Edit {
         let mut e = Edit {
             delta: [0.0; Q],
             fixed: [false; Q],
         };
-        e.delta[attr.index()] = amount;
-        for f in default_fixed(attr) {
-            e.fixed[f.index()] = true;
+        for &(a, v) in changes {
+            e.delta[a.index()] += v;
+        }
+        for &(a, _) in changes {
+            for f in default_fixed(a) {
+                e.fixed[f.index()] = e.delta[f.index()] == 0.0;
+            }
         }
         e
     }
