@@ -125,11 +125,14 @@ pub fn run(a: DemoArgs) -> Result<(), String> {
 
     // 2. Track it with the real tracker.
     let t1 = Instant::now();
-    let (grays, mattes): (Vec<Gray>, Vec<Mask>) = rendered
-        .iter()
-        .map(|(g, m, _)| (g.clone(), m.clone()))
-        .unzip();
-    let files: Vec<PathBuf> = rendered.into_iter().map(|r| r.2).collect();
+    let mut grays = Vec::with_capacity(a.frames);
+    let mut mattes = Vec::with_capacity(a.frames);
+    let mut files = Vec::with_capacity(a.frames);
+    for (g, m, f) in rendered {
+        grays.push(g);
+        mattes.push(m);
+        files.push(f);
+    }
     let stages = Stages::new("track");
     let progress = |s: &str, d: usize, t: usize| stages.update(s, d, t);
     let (fit, timings) = track(
