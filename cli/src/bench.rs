@@ -74,6 +74,31 @@ fn time_ms(reps: usize, mut f: impl FnMut()) -> (f64, Option<f64>) {
     (t[t.len() / 2], cpu)
 }
 
+/// `f` and `g` run alternately `reps` times after one warm-up each, so both
+/// see the same machine state: their median wall times and the median of
+/// the per-pair ratios f/g, in ms.
+fn time_pair(reps: usize, mut f: impl FnMut(), mut g: impl FnMut()) -> (f64, f64, f64) {
+    let once = |h: &mut dyn FnMut()| {
+        let s = Instant::now();
+        h();
+        s.elapsed().as_secs_f64() * 1e3
+    };
+    once(&mut f);
+    once(&mut g);
+    let (mut tf, mut tg, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..reps.max(1) {
+        let (a, b) = (once(&mut f), once(&mut g));
+        tf.push(a);
+        tg.push(b);
+        ratio.push(a / b);
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    (median(tf), median(tg), median(ratio))
+}
+
 fn frame<T: Sample>(r: Rect, c: usize, full: f32) -> Vec<T> {
     let mut v = Vec::with_capacity(r.width() * r.height() * c);
     for y in r.y0..r.y1 {
@@ -120,11 +145,15 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
         let mut dv = ImageViewMut::packed(dst, r, 4).expect("packed view");
         warp_cpu(p, cons, &sv, &mut dv, r).expect("valid warp");
     };
-    let (grid_f32, grid_f32_cpu) = time_ms(opts.reps, || run(&grid, &mut dst));
+    let (_, grid_f32_cpu) = time_ms(opts.reps, || run(&grid, &mut dst));
     let (exact_f32, _) = time_ms(opts.reps.min(3), || run(&exact, &mut dst));
-    let (copy_f32, _) = time_ms(opts.reps, || {
-        dst.copy_from_slice(std::hint::black_box(&src))
-    });
+    // Grid and copy alternate, into their own outputs.
+    let mut copy_dst = vec![0f32; src.len()];
+    let (grid_f32, copy_f32, grid_vs_copy) = time_pair(
+        opts.reps,
+        || run(&grid, &mut dst),
+        || copy_dst.copy_from_slice(std::hint::black_box(&src)),
+    );
 
     // RGB u8: ours vs the peer on the same frame and constraints.
     let src8 = frame::<u8>(r, 3, 255.0);
@@ -184,7 +213,7 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
         "grid_map_ms": map_ms,
         "grid_map_cpu_ms": map_cpu,
         "grid_max_error_px": grid_err,
-        "grid_vs_copy": grid_f32 / copy_f32,
+        "grid_vs_copy": grid_vs_copy,
         "gpu": gpu,
     });
     if let Some(p) = peer {

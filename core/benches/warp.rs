@@ -1,9 +1,9 @@
 //! Per-kernel warp benchmarks at 1080p: MLS map evaluation (grid nodes,
-//! exact rows), resampling, the full CPU warp, and the GPU warp when an
+//! exact rows), grid interpolation, resampling, the full CPU warp, and the GPU warp when an
 //! adapter exists. End-to-end numbers with the peer crate and the copy
 //! bound come from `bodyreshape bench warp --json`.
 
-use bodyreshape_core::warp::grid::NodeGrid;
+use bodyreshape_core::warp::grid::{NodeGrid, RowCache};
 use bodyreshape_core::warp::image::{ImageView, ImageViewMut};
 use bodyreshape_core::warp::resample::render_row;
 use bodyreshape_core::warp::synth::{body_scene, texture};
@@ -48,7 +48,17 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             let mut dv = ImageViewMut::packed(&mut dst, frame, 4).unwrap();
             for (y, row) in dv.rows_mut(frame) {
-                render_row::<f32, f32, 4>(&sv, Filter::Bilinear, &disp, y, frame, row);
+                render_row::<f32, f32, 4>(&sv, Filter::Bilinear, &disp, y, frame.x0, row);
+            }
+        })
+    });
+    let grid = NodeGrid::build(&field, frame, p.grid_k());
+    g.bench_function("interp_grid_rows", |b| {
+        let (mut cache, mut disp) = (RowCache::default(), Vec::new());
+        b.iter(|| {
+            for y in frame.y0..frame.y1 {
+                grid.row(y, frame.x0, frame.x1, &mut cache, &mut disp);
+                black_box(&disp);
             }
         })
     });

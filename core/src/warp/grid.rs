@@ -1,5 +1,5 @@
 //! Grid mode: evaluate MLS at nodes every k pixels, bilinearly interpolate
-//! the displacement in between. Exact mode is the same code with k = 1
+//! the displacement in between (along x at the node rows, then along y). Exact mode is the same code with k = 1
 //! (every pixel centre is a node and the interpolation weights are 0).
 //!
 //! With α = 1 the MLS field has a narrow bump around every constraint (w_i
@@ -292,53 +292,84 @@ impl NodeGrid {
         self.disp[(b - self.b0) as usize * self.nx + (a - self.a0) as usize]
     }
 
-    /// Displacement at pixel (x, y): interpolated along y, then along x,
-    /// from the fine lattice in refined cells, else from the nodes.
+    /// Displacement at pixel (x, y): from the fine lattice in refined cells;
+    /// elsewhere interpolated along x at the cell's two node rows, then
+    /// along y.
     pub fn displacement(&self, x: i32, y: i32) -> [f32; 2] {
         let (b, ty) = cell(y, self.k);
         let (a, tx) = cell(x, self.k);
         if self.refined(a, b) {
             return self.fine_at(x, y);
         }
-        let col = |a| {
-            let (n0, n1) = (self.node(a, b), self.node(a, b + 1));
-            [lerp(n0[0], n1[0], ty), lerp(n0[1], n1[1], ty)]
+        let row = |b| {
+            let (n0, n1) = (self.node(a, b), self.node(a + 1, b));
+            [lerp(n0[0], n1[0], tx), lerp(n0[1], n1[1], tx)]
         };
-        let (c0, c1) = (col(a), col(a + 1));
-        [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)]
+        let (r0, r1) = (row(b), row(b + 1));
+        [lerp(r0[0], r1[0], ty), lerp(r0[1], r1[1], ty)]
     }
 
-    /// Displacements of pixels `x0..x1` of row `y` into `out`, identical to
-    /// [`Self::displacement`] per pixel; node columns are interpolated along
-    /// y once per row into `cols`, so a coarse pixel costs one lerp.
-    pub fn row(&self, y: i32, x0: i32, x1: i32, cols: &mut Vec<[f32; 2]>, out: &mut Vec<[f32; 2]>) {
-        let (b, ty) = cell(y, self.k);
-        cols.clear();
-        cols.extend((0..self.nx as i32).map(|i| {
-            let (n0, n1) = (self.node(self.a0 + i, b), self.node(self.a0 + i, b + 1));
-            [lerp(n0[0], n1[0], ty), lerp(n0[1], n1[1], ty)]
-        }));
-        out.clear();
-        out.resize((x1 - x0).max(0) as usize, [0.0; 2]);
+    /// Node row `b` interpolated along x at pixels `x0..x1` (x1 > x0).
+    fn node_row(&self, b: i32, x0: i32, x1: i32, out: &mut Vec<[f32; 2]>) {
+        out.resize((x1 - x0) as usize, [0.0; 2]);
         // Cell by cell: spans of up to k pixels sharing a node pair.
         let (mut a, _) = cell(x0, self.k);
         let (mut x, mut rest) = (x0, &mut out[..]);
         while x < x1 {
             let end = ((a + 1) * self.k).min(x1);
             let (span, tail) = std::mem::take(&mut rest).split_at_mut((end - x) as usize);
-            if self.refined(a, b) {
-                self.fine_span(x, y, span);
-            } else {
-                let i = (a - self.a0) as usize;
-                let (c0, c1) = (cols[i], cols[i + 1]);
-                let f = &self.fracs[(x - a * self.k) as usize..];
-                for (o, &tx) in span.iter_mut().zip(f) {
-                    *o = [lerp(c0[0], c1[0], tx), lerp(c0[1], c1[1], tx)];
-                }
+            let (n0, n1) = (self.node(a, b), self.node(a + 1, b));
+            let f = &self.fracs[(x - a * self.k) as usize..];
+            for (o, &tx) in span.iter_mut().zip(f) {
+                *o = [lerp(n0[0], n1[0], tx), lerp(n0[1], n1[1], tx)];
             }
             (x, rest, a) = (end, tail, a + 1);
         }
     }
+
+    /// Displacements of pixels `x0..x1` of row `y` into `out`, identical to
+    /// [`Self::displacement`] per pixel. The two node rows of the cell row,
+    /// interpolated along x, are kept in `cache` while consecutive rows stay
+    /// in that cell row, so a coarse pixel costs one vectorised lerp.
+    pub fn row(&self, y: i32, x0: i32, x1: i32, cache: &mut RowCache, out: &mut Vec<[f32; 2]>) {
+        // Every element is overwritten below: a same-length `out` (the next
+        // row of the window) is not refilled.
+        out.resize((x1 - x0).max(0) as usize, [0.0; 2]);
+        if x1 <= x0 {
+            return;
+        }
+        let (b, ty) = cell(y, self.k);
+        if cache.key != Some((b, x0, x1)) {
+            self.node_row(b, x0, x1, &mut cache.r0);
+            self.node_row(b + 1, x0, x1, &mut cache.r1);
+            let (first, last) = (cell(x0, self.k).0, cell(x1 - 1, self.k).0);
+            cache.refined.clear();
+            cache.refined.extend(
+                (first..=last)
+                    .filter(|&a| self.refined(a, b))
+                    .map(|a| ((a * self.k).max(x0), ((a + 1) * self.k).min(x1))),
+            );
+            cache.key = Some((b, x0, x1));
+        }
+        for ((o, r0), r1) in out.iter_mut().zip(&cache.r0).zip(&cache.r1) {
+            *o = [lerp(r0[0], r1[0], ty), lerp(r0[1], r1[1], ty)];
+        }
+        for &(s, e) in &cache.refined {
+            self.fine_span(s, y, &mut out[(s - x0) as usize..(e - x0) as usize]);
+        }
+    }
+}
+
+/// Scratch of [`NodeGrid::row`], reused across the rows one thread renders.
+#[derive(Default)]
+pub struct RowCache {
+    /// Cell row and pixel span the rest was made for.
+    key: Option<(i32, i32, i32)>,
+    /// Node rows b and b + 1 interpolated along x.
+    r0: Vec<[f32; 2]>,
+    r1: Vec<[f32; 2]>,
+    /// Pixel spans `(start, end)` of the refined cells of cell row b.
+    refined: Vec<(i32, i32)>,
 }
 
 /// Flag the cells of the lattice range `(a0, b0, nx, ny)` whose pixel

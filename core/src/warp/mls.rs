@@ -22,6 +22,11 @@
 //! constraint and the subtraction loses little; far from all constraints
 //! (distance R, spread s) the relative loss is ≈ ε·(R/s)², < 10⁻⁵ in a frame.
 //!
+//! Affine needs all 12 raw moments. Similarity and rigid need only the
+//! complex ones: μ = Σ w |p̂|², Re δ = Σ w û·p̂ and Im δ = Σ w p̂ × û, from
+//! Σ w |d|², Σ w u·d and Σ w d × u (8 sums, not 12, in the hot loop); with
+//! α = 1, Σ w |d|² is exactly n and is not summed.
+//!
 //! `map.wgsl` is this file's GPU twin: `mls_displacement` there mirrors
 //! [`MlsField::displacement`] here step by step.
 
@@ -67,56 +72,77 @@ pub struct MlsField {
     pub points: Vec<[f32; 4]>,
 }
 
-/// Raw moments relative to v: Σw, Σw d, Σw u, Σw d dᵀ (xx, xy, yy) and
-/// Σw u dᵀ (ux·dx, ux·dy, uy·dx, uy·dy).
+/// Raw moments relative to v: Σw, Σw d, Σw u, then for affine Σw d dᵀ
+/// (xx, xy, yy) and Σw u dᵀ (ux·dx, ux·dy, uy·dx, uy·dy), for similarity
+/// and rigid Σw |d|² (0 when α = 1), Σw u·d and Σw d × u (module docs).
 type Sums = [f32; 12];
 
-/// Add constraint `p` at offset (dx, dy) with weight w (the one loop body
-/// shared by the scalar and the lane evaluation).
+/// Which moments are summed: all 12 ([`AFFINE`]), the complex ones
+/// ([`COMPLEX`]), or those without Σw |d|² ([`COMPLEX_UNIT`], α = 1).
+const AFFINE: u8 = 0;
+/// See [`AFFINE`].
+const COMPLEX: u8 = 1;
+/// See [`AFFINE`].
+const COMPLEX_UNIT: u8 = 2;
+
+/// The moment set for `variant` and exponent `alpha`.
+fn form(variant: Mls, alpha: f32) -> u8 {
+    match (variant, alpha == 1.0) {
+        (Mls::Affine, _) => AFFINE,
+        (_, true) => COMPLEX_UNIT,
+        (_, false) => COMPLEX,
+    }
+}
+
+/// Add constraint `p` at offset (dx, dy) with weight w, d2 = |d|² (the one
+/// loop body shared by the scalar and the lane evaluation).
 #[inline(always)]
-fn accumulate(a: &mut Sums, p: &[f32; 4], dx: f32, dy: f32, w: f32) {
+fn accumulate<const FORM: u8>(a: &mut Sums, p: &[f32; 4], (dx, dy, d2): (f32, f32, f32), w: f32) {
     let (wx, wy) = (w * dx, w * dy);
     a[0] += w;
     a[1] += wx;
     a[2] += wy;
     a[3] += w * p[2];
     a[4] += w * p[3];
-    a[5] += wx * dx;
-    a[6] += wx * dy;
-    a[7] += wy * dy;
-    a[8] += wx * p[2];
-    a[9] += wy * p[2];
-    a[10] += wx * p[3];
-    a[11] += wy * p[3];
+    if FORM == AFFINE {
+        a[5] += wx * dx;
+        a[6] += wx * dy;
+        a[7] += wy * dy;
+        a[8] += wx * p[2];
+        a[9] += wy * p[2];
+        a[10] += wx * p[3];
+        a[11] += wy * p[3];
+    } else {
+        if FORM == COMPLEX {
+            a[5] += w * d2;
+        }
+        a[6] += wx * p[2] + wy * p[3];
+        a[7] += wx * p[3] - wy * p[2];
+    }
 }
 
-/// Centred moments (module docs).
-struct Pass2 {
-    sxx: f32,
-    sxy: f32,
-    syy: f32,
-    /// Σ w û_x p̂_x, Σ w û_x p̂_y, Σ w û_y p̂_x, Σ w û_y p̂_y.
-    dxx: f32,
-    dxy: f32,
-    dyx: f32,
-    dyy: f32,
-}
-
-/// Displacement from the raw moments.
+/// Displacement from the raw moments of `n` constraints.
 #[inline(always)]
-fn from_sums(variant: Mls, a: &Sums) -> [f32; 2] {
+fn from_sums(variant: Mls, form: u8, n: usize, a: &Sums) -> [f32; 2] {
     let ds = [a[1] / a[0], a[2] / a[0]];
     let us = [a[3] / a[0], a[4] / a[0]];
-    let b = Pass2 {
-        sxx: a[5] - a[1] * ds[0],
-        sxy: a[6] - a[1] * ds[1],
-        syy: a[7] - a[2] * ds[1],
-        dxx: a[8] - a[3] * ds[0],
-        dxy: a[9] - a[3] * ds[1],
-        dyx: a[10] - a[4] * ds[0],
-        dyy: a[11] - a[4] * ds[1],
-    };
-    finish(variant, ds, us, &b)
+    if variant == Mls::Affine {
+        let b = Affine {
+            sxx: a[5] - a[1] * ds[0],
+            sxy: a[6] - a[1] * ds[1],
+            syy: a[7] - a[2] * ds[1],
+            dxx: a[8] - a[3] * ds[0],
+            dxy: a[9] - a[3] * ds[1],
+            dyx: a[10] - a[4] * ds[0],
+            dyy: a[11] - a[4] * ds[1],
+        };
+        return finish_affine(ds, us, &b);
+    }
+    let s = if form == COMPLEX_UNIT { n as f32 } else { a[5] };
+    let mu = s - (a[1] * ds[0] + a[2] * ds[1]);
+    let dr = a[6] - (a[3] * ds[0] + a[4] * ds[1]);
+    let di = a[7] - (a[4] * ds[0] - a[3] * ds[1]);
+    finish_complex(variant == Mls::Rigid, ds, us, mu, (dr, di))
 }
 
 #[inline(always)]
@@ -136,6 +162,12 @@ impl MlsField {
             FieldKind::Translation => return [self.points[0][2], self.points[0][3]],
             FieldKind::Mls(m) => m,
         };
+        let form = form(variant, self.alpha);
+        let add = match form {
+            AFFINE => accumulate::<AFFINE>,
+            COMPLEX => accumulate::<COMPLEX>,
+            _ => accumulate::<COMPLEX_UNIT>,
+        };
         let mut a: Sums = [0.0; 12];
         for p in &self.points {
             let (dx, dy) = (p[0] - v[0], p[1] - v[1]);
@@ -143,56 +175,73 @@ impl MlsField {
             if d2 < SNAP2 {
                 return [p[2], p[3]];
             }
-            accumulate(&mut a, p, dx, dy, weight(d2, self.alpha));
+            add(&mut a, p, (dx, dy, d2), weight(d2, self.alpha));
         }
-        from_sums(variant, &a)
+        from_sums(variant, form, self.points.len(), &a)
     }
 }
 
-/// M − I applied to d*, subtracted from u* (module docs). Falls back to the
-/// translation u* where the local moment matrix is singular.
+/// Σ w p̂ p̂ᵀ (sxx, sxy, syy) and Σ w û p̂ᵀ (dxx = Σ w û_x p̂_x, dxy, dyx, dyy).
+struct Affine {
+    sxx: f32,
+    sxy: f32,
+    syy: f32,
+    dxx: f32,
+    dxy: f32,
+    dyx: f32,
+    dyy: f32,
+}
+
+/// Affine (M − I) d* subtracted from u*; the translation u* where the
+/// moment matrix is singular.
 #[inline(always)]
-fn finish(variant: Mls, ds: [f32; 2], us: [f32; 2], b: &Pass2) -> [f32; 2] {
-    let (re, im) = match variant {
-        Mls::Affine => {
-            let tr = b.sxx + b.syy;
-            let det = b.sxx * b.syy - b.sxy * b.sxy;
-            let regular = det > 1e-10 * tr * tr; // false for NaN too
-            if !regular {
-                return us;
-            }
-            // y = S⁻¹ d*, then (M − I) d* = D y.
-            let yx = (b.syy * ds[0] - b.sxy * ds[1]) / det;
-            let yy = (b.sxx * ds[1] - b.sxy * ds[0]) / det;
-            return [
-                us[0] - (b.dxx * yx + b.dxy * yy),
-                us[1] - (b.dyx * yx + b.dyy * yy),
-            ];
+fn finish_affine(ds: [f32; 2], us: [f32; 2], b: &Affine) -> [f32; 2] {
+    let tr = b.sxx + b.syy;
+    let det = b.sxx * b.syy - b.sxy * b.sxy;
+    let regular = det > 1e-10 * tr * tr; // false for NaN too
+    if !regular {
+        return us;
+    }
+    // y = S⁻¹ d*, then (M − I) d* = D y.
+    let yx = (b.syy * ds[0] - b.sxy * ds[1]) / det;
+    let yy = (b.sxx * ds[1] - b.sxy * ds[0]) / det;
+    [
+        us[0] - (b.dxx * yx + b.dxy * yy),
+        us[1] - (b.dyx * yx + b.dyy * yy),
+    ]
+}
+
+/// Similarity M − I = δ/μ or rigid M − I = c/|c| − 1 with c = μ + δ (as
+/// complex numbers), applied to d* and subtracted from u*; the translation
+/// u* where μ (or |c|) is 0.
+#[inline(always)]
+fn finish_complex(
+    rigid: bool,
+    ds: [f32; 2],
+    us: [f32; 2],
+    mu: f32,
+    (dr, di): (f32, f32),
+) -> [f32; 2] {
+    let (re, im) = if rigid {
+        // r − 1 without cancellation for the rotation r = c/|c|.
+        let (cr, ci) = (mu + dr, di);
+        let h = (cr * cr + ci * ci).sqrt();
+        let regular = h > 0.0; // false for NaN too
+        if !regular {
+            return us;
         }
-        Mls::Similarity => {
-            let mu = b.sxx + b.syy;
-            let regular = mu > 0.0;
-            if !regular {
-                return us;
-            }
-            ((b.dxx + b.dyy) / mu, (b.dyx - b.dxy) / mu)
+        let re = if cr > 0.0 {
+            -(ci * ci) / (h * (cr + h))
+        } else {
+            (cr - h) / h
+        };
+        (re, ci / h)
+    } else {
+        let regular = mu > 0.0;
+        if !regular {
+            return us;
         }
-        Mls::Rigid => {
-            // c = μ + δ; rotation r = c/|c|; r − 1 without cancellation.
-            let cr = b.sxx + b.syy + (b.dxx + b.dyy);
-            let ci = b.dyx - b.dxy;
-            let h = (cr * cr + ci * ci).sqrt();
-            let regular = h > 0.0;
-            if !regular {
-                return us;
-            }
-            let re = if cr > 0.0 {
-                -(ci * ci) / (h * (cr + h))
-            } else {
-                (cr - h) / h
-            };
-            (re, ci / h)
-        }
+        (dr / mu, di / mu)
     };
     [
         us[0] - (re * ds[0] - im * ds[1]),
@@ -264,12 +313,10 @@ impl MlsField {
             }
             // A short last block repeats its last point in the spare lanes.
             let vx: [f32; N] = std::array::from_fn(|l| xc[l.min(xc.len() - 1)]);
-            let a = self.alpha;
-            let r = match (a == 1.0, snap) {
-                (true, false) => self.lanes::<false, N>(isa, variant, &vx, y, |d2| 1.0 / d2),
-                (true, true) => self.lanes::<true, N>(isa, variant, &vx, y, |d2| 1.0 / d2),
-                (false, false) => self.lanes::<false, N>(isa, variant, &vx, y, |d2| d2.powf(-a)),
-                (false, true) => self.lanes::<true, N>(isa, variant, &vx, y, |d2| d2.powf(-a)),
+            let r = match form(variant, self.alpha) {
+                AFFINE => self.block::<AFFINE, N>(isa, variant, &vx, y, snap),
+                COMPLEX => self.block::<COMPLEX, N>(isa, variant, &vx, y, snap),
+                _ => self.block::<COMPLEX_UNIT, N>(isa, variant, &vx, y, snap),
             };
             for (l, o) in oc.iter_mut().enumerate() {
                 *o = r[l].unwrap_or_else(|| self.displacement([vx[l], y]));
@@ -277,10 +324,29 @@ impl MlsField {
         }
     }
 
+    /// One block of lanes summing moment set `FORM`.
+    #[inline(always)]
+    fn block<const FORM: u8, const N: usize>(
+        &self,
+        isa: Isa,
+        variant: Mls,
+        vx: &[f32; N],
+        y: f32,
+        snap: bool,
+    ) -> [Option<[f32; 2]>; N] {
+        let a = self.alpha;
+        match (a == 1.0, snap) {
+            (true, false) => self.lanes::<false, FORM, N>(isa, variant, vx, y, |d2| 1.0 / d2),
+            (true, true) => self.lanes::<true, FORM, N>(isa, variant, vx, y, |d2| 1.0 / d2),
+            (false, false) => self.lanes::<false, FORM, N>(isa, variant, vx, y, |d2| d2.powf(-a)),
+            (false, true) => self.lanes::<true, FORM, N>(isa, variant, vx, y, |d2| d2.powf(-a)),
+        }
+    }
+
     /// One block of lanes; `None` for lanes that sit on a constraint (only
     /// tested with `SNAP`), compiled for `isa`.
     #[inline(always)]
-    fn lanes<const SNAP: bool, const N: usize>(
+    fn lanes<const SNAP: bool, const FORM: u8, const N: usize>(
         &self,
         isa: Isa,
         variant: Mls,
@@ -291,56 +357,58 @@ impl MlsField {
         #[cfg(target_arch = "x86_64")]
         match isa {
             // SAFETY: `Isa::detect` found the extension on this CPU.
-            Isa::Avx512 => return unsafe { self.lanes_avx512::<SNAP, N>(variant, vx, vy, weight) },
+            Isa::Avx512 => {
+                return unsafe { self.lanes_avx512::<SNAP, FORM, N>(variant, vx, vy, weight) }
+            }
             // SAFETY: as above.
-            Isa::Avx => return unsafe { self.lanes_avx::<SNAP, N>(variant, vx, vy, weight) },
+            Isa::Avx => return unsafe { self.lanes_avx::<SNAP, FORM, N>(variant, vx, vy, weight) },
             Isa::Base => {}
         }
         let _ = isa;
-        self.lanes_base::<SNAP, N>(variant, vx, vy, weight)
+        self.lanes_base::<SNAP, FORM, N>(variant, vx, vy, weight)
     }
 
     // Not inlined: inlined into the chunk loop it stops vectorising (3× slower).
     #[inline(never)]
-    fn lanes_base<const SNAP: bool, const N: usize>(
+    fn lanes_base<const SNAP: bool, const FORM: u8, const N: usize>(
         &self,
         variant: Mls,
         vx: &[f32; N],
         vy: f32,
         weight: impl Fn(f32) -> f32,
     ) -> [Option<[f32; 2]>; N] {
-        self.lanes_body::<SNAP, N>(variant, vx, vy, weight)
+        self.lanes_body::<SNAP, FORM, N>(variant, vx, vy, weight)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     #[inline(never)]
-    unsafe fn lanes_avx<const SNAP: bool, const N: usize>(
+    unsafe fn lanes_avx<const SNAP: bool, const FORM: u8, const N: usize>(
         &self,
         variant: Mls,
         vx: &[f32; N],
         vy: f32,
         weight: impl Fn(f32) -> f32,
     ) -> [Option<[f32; 2]>; N] {
-        self.lanes_body::<SNAP, N>(variant, vx, vy, weight)
+        self.lanes_body::<SNAP, FORM, N>(variant, vx, vy, weight)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     #[inline(never)]
-    unsafe fn lanes_avx512<const SNAP: bool, const N: usize>(
+    unsafe fn lanes_avx512<const SNAP: bool, const FORM: u8, const N: usize>(
         &self,
         variant: Mls,
         vx: &[f32; N],
         vy: f32,
         weight: impl Fn(f32) -> f32,
     ) -> [Option<[f32; 2]>; N] {
-        self.lanes_body::<SNAP, N>(variant, vx, vy, weight)
+        self.lanes_body::<SNAP, FORM, N>(variant, vx, vy, weight)
     }
 
     /// Sums are kept as one array per moment so the lane loop vectorises.
     #[inline(always)]
-    fn lanes_body<const SNAP: bool, const N: usize>(
+    fn lanes_body<const SNAP: bool, const FORM: u8, const N: usize>(
         &self,
         variant: Mls,
         vx: &[f32; N],
@@ -365,17 +433,26 @@ impl MlsField {
                 a[2][l] += wy;
                 a[3][l] += w * p[2];
                 a[4][l] += w * p[3];
-                a[5][l] += wx * dx;
-                a[6][l] += wx * dy;
-                a[7][l] += wy * dy;
-                a[8][l] += wx * p[2];
-                a[9][l] += wy * p[2];
-                a[10][l] += wx * p[3];
-                a[11][l] += wy * p[3];
+                if FORM == AFFINE {
+                    a[5][l] += wx * dx;
+                    a[6][l] += wx * dy;
+                    a[7][l] += wy * dy;
+                    a[8][l] += wx * p[2];
+                    a[9][l] += wy * p[2];
+                    a[10][l] += wx * p[3];
+                    a[11][l] += wy * p[3];
+                } else {
+                    if FORM == COMPLEX {
+                        a[5][l] += w * d2;
+                    }
+                    a[6][l] += wx * p[2] + wy * p[3];
+                    a[7][l] += wx * p[3] - wy * p[2];
+                }
             }
         }
         let sums = per_lane(a);
-        std::array::from_fn(|l| (!snapped[l]).then(|| from_sums(variant, &sums[l])))
+        let n = self.points.len();
+        std::array::from_fn(|l| (!snapped[l]).then(|| from_sums(variant, FORM, n, &sums[l])))
     }
 }
 

@@ -24,7 +24,7 @@ pub mod synth;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 
-use self::grid::NodeGrid;
+use self::grid::{NodeGrid, RowCache};
 use self::image::{ImageView, ImageViewMut, Sample};
 pub use self::mls::{FieldKind, MlsField};
 use rayon::prelude::*;
@@ -412,10 +412,10 @@ fn render<S: Sample, T: Sample, const C: usize>(
     window: Rect,
 ) {
     dst.rows_mut(window).into_par_iter().for_each_init(
-        || (Vec::new(), Vec::new()),
-        |(cols, disp), (y, row)| {
-            grid.row(y, window.x0, window.x1, cols, disp);
-            resample::render_row::<S, T, C>(src, filter, disp, y, window, row);
+        || (RowCache::default(), Vec::new()),
+        |(cache, disp), (y, row)| {
+            grid.row(y, window.x0, window.x1, cache, disp);
+            resample::render_row::<S, T, C>(src, filter, disp, y, window.x0, row);
         },
     );
 }

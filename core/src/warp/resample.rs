@@ -69,10 +69,17 @@ fn bilinear_inner<T: Sample, const C: usize>(
     o: usize,
     (tx, ty): (f32, f32),
 ) -> [f32; C] {
-    let o1 = (o as isize + src.stride()) as usize;
-    let (r0, r1) = (&src.data()[o..o + 2 * C], &src.data()[o1..o1 + 2 * C]);
-    let px = |r: &[T], i: usize| -> [f32; C] { std::array::from_fn(|c| r[i * C + c].to_f32()) };
-    bilinear_mix(px(r0, 0), px(r0, 1), px(r1, 0), px(r1, 1), tx, ty)
+    let (d, o1) = (src.data(), (o as isize + src.stride()) as usize);
+    debug_assert!(o + 2 * C <= d.len() && o1 + 2 * C <= d.len());
+    // SAFETY: the caller found all four taps inside the source bounds, whose
+    // rows the validated layout keeps inside `d`; this loop is the hot path
+    // and the slice checks were a fifth of its instructions.
+    let tap = |i: usize| -> [f32; C] {
+        // One C-wide load (element loads come out as split 8-byte loads).
+        let p: [T; C] = unsafe { d.as_ptr().add(i).cast::<[T; C]>().read_unaligned() };
+        p.map(Sample::to_f32)
+    };
+    bilinear_mix(tap(o), tap(o + C), tap(o1), tap(o1 + C), tx, ty)
 }
 
 /// Catmull-Rom (cubic convolution, a = −½) weights for taps −1, 0, 1, 2.
@@ -153,6 +160,9 @@ struct Block {
     tx: [f32; BLOCK],
     ty: [f32; BLOCK],
     class: [u8; BLOCK],
+    /// Every pixel of the block is class 2 (the common case, sampled
+    /// without a per-pixel branch).
+    all_inner: bool,
 }
 
 impl Block {
@@ -164,6 +174,7 @@ impl Block {
         let (lo_x, hi_x) = (src.x0 + reach.0, src.x1 - reach.1);
         let (lo_y, hi_y) = (src.y0 + reach.0, src.y1 - reach.1);
         let n = disp.len().min(BLOCK);
+        let mut all_inner = true;
         for (l, d) in disp[..n].iter().enumerate() {
             let (sx, sy) = ((x0 + l as i32) as f32 + d[0], y as f32 + d[1]);
             let ok = sx.abs() < LIM && sy.abs() < LIM;
@@ -174,12 +185,14 @@ impl Block {
             self.tx[l] = sx - ix as f32;
             self.ty[l] = sy - iy as f32;
             self.class[l] = ok as u8 + (ok && inner) as u8;
+            all_inner &= ok && inner;
         }
+        self.all_inner = all_inner;
     }
 }
 
-/// Render one output row `y`, pixels `window.x0..window.x1` with
-/// displacements `disp`, into `out` (`C` components per pixel). The source
+/// Render pixels `x0..x0 + disp.len()` of output row `y` with
+/// displacements `disp` into `out` (`C` components per pixel). The source
 /// type `S` may differ from the output type `T` (integer frames are sampled
 /// from an f32 copy, see `warp_cpu`).
 pub fn render_row<S: Sample, T: Sample, const C: usize>(
@@ -187,11 +200,10 @@ pub fn render_row<S: Sample, T: Sample, const C: usize>(
     filter: Filter,
     disp: &[[f32; 2]],
     y: i32,
-    window: Rect,
+    x0: i32,
     out: &mut [T],
 ) {
     // One loop per filter, so the choice is not re-made at every pixel.
-    let x0 = window.x0;
     match filter {
         Filter::Bilinear => row_with::<S, T, C>(
             src,
@@ -229,6 +241,7 @@ fn row_with<S: Sample, T: Sample, const C: usize>(
         tx: [0.0; BLOCK],
         ty: [0.0; BLOCK],
         class: [0; BLOCK],
+        all_inner: false,
     };
     for ((i, d), o) in disp
         .chunks(BLOCK)
@@ -236,6 +249,21 @@ fn row_with<S: Sample, T: Sample, const C: usize>(
         .zip(out.chunks_mut(BLOCK * C))
     {
         b.locate(src.bounds(), reach, x0 + (i * BLOCK) as i32, y, d);
+        if b.all_inner {
+            for (px, l) in o.chunks_exact_mut(C).zip(0..BLOCK) {
+                let o = src.offset::<C>(b.ix[l], b.iy[l]);
+                if l % 4 == 0 {
+                    // Tap row iy + 1 is the one the previous output row did not
+                    // read: ask for it a block ahead.
+                    prefetch(src.data(), (o as isize + src.stride()) as usize + BLOCK * C);
+                }
+                let v = inner(src, o, (b.tx[l], b.ty[l]));
+                for c in 0..C {
+                    px[c] = T::from_f32(v[c]);
+                }
+            }
+            continue;
+        }
         for (px, l) in o.chunks_exact_mut(C).zip(0..BLOCK) {
             let (p, t) = ((b.ix[l], b.iy[l]), (b.tx[l], b.ty[l]));
             let v = match b.class[l] {
@@ -248,4 +276,17 @@ fn row_with<S: Sample, T: Sample, const C: usize>(
             }
         }
     }
+}
+
+/// Hint that element `i` of `d` (possibly past its end) is read soon.
+#[inline(always)]
+fn prefetch<T>(d: &[T], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults; the address is only a hint.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(d.as_ptr().wrapping_add(i) as *const i8);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (d, i);
 }

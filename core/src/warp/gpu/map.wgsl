@@ -37,34 +37,31 @@ fn weight(d2: f32) -> f32 {
     return pow(d2, -P.alpha);
 }
 
-struct Pass2 {
+struct Affine {
     sxx: f32, sxy: f32, syy: f32,
     dxx: f32, dxy: f32, dyx: f32, dyy: f32,
 }
 
-// (M − I) d* subtracted from u*; translation where the moments are singular.
-fn finish(kind: u32, ds: vec2<f32>, us: vec2<f32>, b: Pass2) -> vec2<f32> {
+// Affine (M − I) d* subtracted from u*; translation where the moments are
+// singular (mls.rs `finish_affine`).
+fn finish_affine(ds: vec2<f32>, us: vec2<f32>, b: Affine) -> vec2<f32> {
+    let tr = b.sxx + b.syy;
+    let det = b.sxx * b.syy - b.sxy * b.sxy;
+    if (!(det > 1e-10 * tr * tr)) {
+        return us;
+    }
+    let yx = (b.syy * ds.x - b.sxy * ds.y) / det;
+    let yy = (b.sxx * ds.y - b.sxy * ds.x) / det;
+    return vec2<f32>(us.x - (b.dxx * yx + b.dxy * yy), us.y - (b.dyx * yx + b.dyy * yy));
+}
+
+// Similarity or rigid (M − I) d* subtracted from u* (mls.rs `finish_complex`).
+fn finish_complex(rigid: bool, ds: vec2<f32>, us: vec2<f32>, mu: f32, dr: f32, di: f32) -> vec2<f32> {
     var re: f32;
     var im: f32;
-    if (kind == 0u) {
-        let tr = b.sxx + b.syy;
-        let det = b.sxx * b.syy - b.sxy * b.sxy;
-        if (!(det > 1e-10 * tr * tr)) {
-            return us;
-        }
-        let yx = (b.syy * ds.x - b.sxy * ds.y) / det;
-        let yy = (b.sxx * ds.y - b.sxy * ds.x) / det;
-        return vec2<f32>(us.x - (b.dxx * yx + b.dxy * yy), us.y - (b.dyx * yx + b.dyy * yy));
-    } else if (kind == 1u) {
-        let mu = b.sxx + b.syy;
-        if (!(mu > 0.0)) {
-            return us;
-        }
-        re = (b.dxx + b.dyy) / mu;
-        im = (b.dyx - b.dxy) / mu;
-    } else {
-        let cr = b.sxx + b.syy + (b.dxx + b.dyy);
-        let ci = b.dyx - b.dxy;
+    if (rigid) {
+        let cr = mu + dr;
+        let ci = di;
         let h = sqrt(cr * cr + ci * ci);
         if (!(h > 0.0)) {
             return us;
@@ -75,6 +72,12 @@ fn finish(kind: u32, ds: vec2<f32>, us: vec2<f32>, b: Pass2) -> vec2<f32> {
             re = (cr - h) / h;
         }
         im = ci / h;
+    } else {
+        if (!(mu > 0.0)) {
+            return us;
+        }
+        re = dr / mu;
+        im = di / mu;
     }
     return vec2<f32>(us.x - (re * ds.x - im * ds.y), us.y - (im * ds.x + re * ds.y));
 }
@@ -86,7 +89,10 @@ fn mls_displacement(v: vec2<f32>) -> vec2<f32> {
     if (P.kind == 3u) {
         return points[0].zw;
     }
-    // Raw moments relative to v (mls.rs `accumulate`).
+    // Raw moments relative to v (mls.rs `accumulate`): all 12 for affine,
+    // the complex ones for similarity and rigid (Σw|d|² = n when α = 1).
+    let affine = P.kind == 0u;
+    let unit = P.alpha == 1.0;
     var a: array<f32, 12>;
     for (var j = 0; j < 12; j++) {
         a[j] = 0.0;
@@ -107,27 +113,45 @@ fn mls_displacement(v: vec2<f32>) -> vec2<f32> {
         a[2] += wy;
         a[3] += w * p.z;
         a[4] += w * p.w;
-        a[5] += wx * dx;
-        a[6] += wx * dy;
-        a[7] += wy * dy;
-        a[8] += wx * p.z;
-        a[9] += wy * p.z;
-        a[10] += wx * p.w;
-        a[11] += wy * p.w;
+        if (affine) {
+            a[5] += wx * dx;
+            a[6] += wx * dy;
+            a[7] += wy * dy;
+            a[8] += wx * p.z;
+            a[9] += wy * p.z;
+            a[10] += wx * p.w;
+            a[11] += wy * p.w;
+        } else {
+            if (!unit) {
+                a[5] += w * d2;
+            }
+            a[6] += wx * p.z + wy * p.w;
+            a[7] += wx * p.w - wy * p.z;
+        }
     }
     // Centred moments (mls.rs `from_sums`).
     let ds = vec2<f32>(a[1] / a[0], a[2] / a[0]);
     let us = vec2<f32>(a[3] / a[0], a[4] / a[0]);
-    let b = Pass2(
-        a[5] - a[1] * ds.x,
-        a[6] - a[1] * ds.y,
-        a[7] - a[2] * ds.y,
-        a[8] - a[3] * ds.x,
-        a[9] - a[3] * ds.y,
-        a[10] - a[4] * ds.x,
-        a[11] - a[4] * ds.y,
-    );
-    return finish(P.kind, ds, us, b);
+    if (affine) {
+        let b = Affine(
+            a[5] - a[1] * ds.x,
+            a[6] - a[1] * ds.y,
+            a[7] - a[2] * ds.y,
+            a[8] - a[3] * ds.x,
+            a[9] - a[3] * ds.y,
+            a[10] - a[4] * ds.x,
+            a[11] - a[4] * ds.y,
+        );
+        return finish_affine(ds, us, b);
+    }
+    var s = a[5];
+    if (unit) {
+        s = f32(P.count);
+    }
+    let mu = s - (a[1] * ds.x + a[2] * ds.y);
+    let dr = a[6] - (a[3] * ds.x + a[4] * ds.y);
+    let di = a[7] - (a[4] * ds.x - a[3] * ds.y);
+    return finish_complex(P.kind == 2u, ds, us, mu, dr, di);
 }
 
 fn node_pos(a: i32, k: i32) -> f32 {

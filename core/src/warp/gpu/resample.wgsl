@@ -61,9 +61,9 @@ fn node_displacement(x: i32, y: i32) -> vec2<f32> {
     if (refined_rel(a - P.a0, b - P.b0)) {
         return fine_at(x, y);
     }
-    let c0 = lerp2(node(a, b), node(a, b + 1), ty);
-    let c1 = lerp2(node(a + 1, b), node(a + 1, b + 1), ty);
-    return lerp2(c0, c1, tx);
+    let r0 = lerp2(node(a, b), node(a + 1, b), tx);
+    let r1 = lerp2(node(a, b + 1), node(a + 1, b + 1), tx);
+    return lerp2(r0, r1, ty);
 }
 
 fn fetch(x: i32, y: i32) -> vec4<f32> {
