@@ -43,6 +43,32 @@ fn linear_motion_and_a_full_turn_pass_unchanged() {
 }
 
 #[test]
+fn the_end_frames_are_smoothed_too() {
+    // A still knee with alternating ±0.05 rad fitting noise: the one-sided fits at the ends
+    // (a slope term keeps them unbiased) remove at least half of it there (the previous
+    // filter kept the end frames as they were) and nearly all of it inside.
+    let k = Pose::dof("l_knee").unwrap();
+    let poses: Vec<Pose> = (0..20)
+        .map(|t| {
+            let mut p = Pose::standing();
+            p.0[k] = 0.3 + if t % 2 == 0 { 0.05 } else { -0.05 };
+            p
+        })
+        .collect();
+    let out = smooth_run(&poses, 2.0);
+    for (t, max) in [
+        (0, 0.025),
+        (1, 0.025),
+        (10, 0.001),
+        (18, 0.025),
+        (19, 0.025),
+    ] {
+        let e = (out[t].0[k] - 0.3).abs();
+        assert!(e < max, "frame {t}: off by {e} rad (noise 0.05)");
+    }
+}
+
+#[test]
 fn smoothing_removes_fitting_jitter_without_raising_the_joint_error() {
     let m = model();
     let opts = SynthOptions {

@@ -1,17 +1,18 @@
 //! Temporal smoothing of a pose track, so the warp does not jitter with per-frame fitting noise:
 //! a zero-phase Gaussian filter over each run of consecutive tracked frames.
 //!
-//! The kernel stays symmetric at the ends of a run (its radius shrinks to the distance to the
-//! end, so the end frames are kept): the filter has no phase lag and reproduces linear motion
-//! exactly. The root rotation is filtered as unit quaternions — made sign-consistent along the
-//! run, averaged and renormalised — so a full turn does not wrap; every other DOF (translations,
-//! Euler and hinge angles, within their convex joint ranges) is filtered component-wise. The
-//! shape Λ is constant over a track and untouched.
+//! Each frame's value is a Gaussian-weighted local linear fit over ±3σ frames ([`kernel`]): a
+//! Gaussian average inside the run, a one-sided fit with a slope at its ends. It has no phase
+//! lag and reproduces linear motion exactly, at the ends too. The root rotation is filtered as
+//! rotation vectors relative to the frame's own rotation (a steady turn is linear there, and a
+//! full turn does not wrap); every other DOF (translations, Euler and hinge angles, within their
+//! convex joint ranges) is filtered component-wise. The shape Λ is constant over a track and
+//! untouched.
 
 use crate::model::skeleton::DofKind;
 use crate::model::{Pose, DOFS};
 use crate::trackfile::Track;
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// Default σ (frames) of the CLI and the Body Track node.
 pub const DEFAULT_SMOOTHING: f64 = 1.0;
@@ -50,40 +51,61 @@ fn root_rotation() -> [usize; 3] {
     r
 }
 
+/// Weights `c` of the Gaussian-weighted local linear fit at frame `t` of a run of `n` frames:
+/// the smoothed value is Σ_s c_s p(s) over `lo..lo + c.len()`.
+///
+/// Weighted least squares of p(s) ≈ a + b (s − t) with w_s = exp(−(s − t)²/2σ²) over
+/// |s − t| ≤ 3σ, evaluated at t (= a): c_s = w_s (M₁₁ − M₁₀ (s − t)) / (M₀₀ M₁₁ − M₁₀²) with
+/// M_ij = Σ w (s − t)^(i+j). Inside the run the window is symmetric, M₁₀ = 0 and this is the
+/// plain Gaussian average; at the ends the window is one-sided and the slope term keeps linear
+/// motion exact, so end frames are smoothed too instead of kept as they are.
+fn kernel(t: usize, n: usize, sigma: f64) -> (usize, Vec<f64>) {
+    let radius = (3.0 * sigma).ceil() as usize;
+    let (lo, hi) = (t.saturating_sub(radius), (t + radius).min(n - 1));
+    let taps: Vec<(f64, f64)> = (lo..=hi)
+        .map(|s| {
+            let u = s as f64 - t as f64;
+            (u, (-0.5 * (u / sigma).powi(2)).exp())
+        })
+        .collect();
+    let m = |k: i32| taps.iter().map(|(u, w)| w * u.powi(k)).sum::<f64>();
+    let (m0, m1, m2) = (m(0), m(1), m(2));
+    let det = m0 * m2 - m1 * m1;
+    let c = if det > 1e-12 * m0 * m2.max(1.0) {
+        taps.iter().map(|(u, w)| w * (m2 - m1 * u) / det).collect()
+    } else {
+        // A single frame (or a degenerate window): the weighted average.
+        taps.iter().map(|(_, w)| w / m0).collect()
+    };
+    (lo, c)
+}
+
 /// One run of consecutive poses, smoothed.
 pub fn smooth_run(poses: &[Pose], sigma: f64) -> Vec<Pose> {
     let n = poses.len();
-    let radius = (3.0 * sigma).ceil() as usize;
-    let weight = |k: usize| (-0.5 * (k as f64 / sigma).powi(2)).exp();
     let rot = root_rotation();
-    // Sign-consistent quaternions of the root rotation.
-    let mut quats: Vec<Quaternion<f64>> = Vec::with_capacity(n);
-    for p in poses {
-        let v = Vector3::new(p.0[rot[0]], p.0[rot[1]], p.0[rot[2]]);
-        let mut q = *UnitQuaternion::from_scaled_axis(v).quaternion();
-        if quats.last().is_some_and(|prev| prev.dot(&q) < 0.0) {
-            q = -q;
-        }
-        quats.push(q);
-    }
+    let root = |p: &Pose| Vector3::new(p.0[rot[0]], p.0[rot[1]], p.0[rot[2]]);
+    let quats: Vec<UnitQuaternion<f64>> = poses
+        .iter()
+        .map(|p| UnitQuaternion::from_scaled_axis(root(p)))
+        .collect();
     (0..n)
         .map(|t| {
-            let r = radius.min(t).min(n - 1 - t);
+            let (lo, c) = kernel(t, n, sigma);
             let mut sum = [0.0; crate::model::POSE_DOFS];
-            let mut q = Quaternion::new(0.0, 0.0, 0.0, 0.0);
-            let mut total = 0.0;
-            for s in t - r..=t + r {
-                let w = weight(s.abs_diff(t));
+            // The root rotation in the tangent space at frame t: rotation vectors of
+            // q_t⁻¹ q_s, linear in s for a steady turn, so the fit keeps it.
+            let mut r = Vector3::zeros();
+            for (s, &w) in (lo..).zip(&c) {
                 for (a, v) in sum.iter_mut().zip(poses[s].0) {
                     *a += w * v;
                 }
-                q += quats[s] * w;
-                total += w;
+                r += (quats[t].inverse() * quats[s]).scaled_axis() * w;
             }
-            let mut p = Pose(sum.map(|a| a / total));
+            let mut p = Pose(sum);
             let v = nearest_turn(
-                UnitQuaternion::from_quaternion(q).scaled_axis(),
-                Vector3::new(poses[t].0[rot[0]], poses[t].0[rot[1]], poses[t].0[rot[2]]),
+                (quats[t] * UnitQuaternion::from_scaled_axis(r)).scaled_axis(),
+                root(&poses[t]),
             );
             for (c, &i) in rot.iter().enumerate() {
                 p.0[i] = v[c];
