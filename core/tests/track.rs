@@ -70,3 +70,31 @@ fn pose_and_shape_jacobians_match_finite_differences() {
     // f32 vertices limit central differences to about 1e-7 m / 1e-4 = 1e-3 m per unit.
     assert!(worst < 0.005, "largest Jacobian mismatch {worst}");
 }
+/// The prediction carries a turn on (the root rotation composed, not added) and damps the
+/// joints' swing.
+#[test]
+fn prediction_continues_a_turn_and_damps_the_limbs() {
+    use bodyreshape_core::track::kinematics::predict;
+    let (ry, knee) = (Pose::dof("root.ry").unwrap(), Pose::dof("l_knee").unwrap());
+    let mut a = Pose::standing();
+    let mut b = a;
+    a.0[ry] = 3.0;
+    b.0[ry] = -3.1; // just past π: the turn continues the same way
+    a.0[knee] = 0.2;
+    b.0[knee] = 0.4;
+    let p = predict(&a, &b, 0.5);
+    assert!((p.0[knee] - 0.5).abs() < 1e-12);
+    let rot = |p: &Pose| {
+        nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(p.0[3], p.0[4], p.0[5]))
+    };
+    // The rotation from b to the prediction equals the one from a to b.
+    let step_ab = rot(&b) * rot(&a).inverse();
+    let step_bp = rot(&p) * rot(&b).inverse();
+    assert!(
+        step_ab.angle_to(&step_bp) < 1e-9,
+        "{}",
+        step_ab.angle_to(&step_bp)
+    );
+    assert!(step_ab.angle() > 0.1 && step_ab.angle() < 0.3);
+    assert!(p.0[ry] < -2.9 && p.0[ry] > -3.0, "yaw {}", p.0[ry]);
+}

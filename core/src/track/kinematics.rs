@@ -209,3 +209,21 @@ pub fn apply_step(pose: &Pose, step: &[f64]) -> Pose {
     p.0[5] = c.z;
     p.clamped()
 }
+
+/// Constant-velocity prediction of the next pose from the last two: the root moves on at its
+/// velocity (rotation composed, R_b·R_a⁻¹·R_b), joint angles at `damping` of theirs (limbs swing
+/// back and forth, so a full step overshoots at the turning points).
+pub fn predict(a: &Pose, b: &Pose, damping: f64) -> Pose {
+    let mut p = *b;
+    for d in 0..POSE_DOFS {
+        let k = if d < 3 { 1.0 } else { damping };
+        p.0[d] += k * (b.0[d] - a.0[d]);
+    }
+    let ra = UnitQuaternion::from_scaled_axis(V3::new(a.0[3], a.0[4], a.0[5]));
+    let rb = UnitQuaternion::from_scaled_axis(V3::new(b.0[3], b.0[4], b.0[5]));
+    let c = (rb * ra.inverse() * rb).scaled_axis();
+    p.0[3] = c.x;
+    p.0[4] = c.y;
+    p.0[5] = c.z;
+    p.clamped()
+}

@@ -92,6 +92,8 @@ struct Clip<'a> {
     model: &'a BodyModel,
     mattes: &'a [Mask],
     contours: Vec<Vec<usize>>,
+    /// Matte centroids (pixels).
+    centroids: Vec<[f64; 2]>,
     features: Vec<klt::FrameFeatures>,
     cam: Camera,
     opts: &'a TrackOptions,
@@ -238,6 +240,20 @@ impl Clip<'_> {
         }
     }
 
+    /// The predicted pose with its image-plane root motion taken from the matte's centroid
+    /// shift since the previous frame (robust to a panning camera and sudden moves, which a
+    /// constant-velocity guess is not); orthographic views only.
+    fn follow_matte(&self, t: usize, predicted: &Pose, previous: &Pose) -> Pose {
+        let Camera::ScaledOrthographic { scale, .. } = self.cam else {
+            return *predicted;
+        };
+        let (a, b) = (self.centroids[t - 1], self.centroids[t]);
+        let mut p = *predicted;
+        p.0[0] = previous.0[0] + (b[0] - a[0]) / scale;
+        p.0[1] = previous.0[1] - (b[1] - a[1]) / scale;
+        p
+    }
+
     /// Track every frame in order from `first` (pose of frame 0).
     fn pass(
         &self,
@@ -255,15 +271,10 @@ impl Clip<'_> {
             }
             let start = match t {
                 0 => *first,
-                1 => out[0].pose,
+                1 => self.follow_matte(t, &out[0].pose, &out[0].pose),
                 _ => {
-                    // Constant-velocity prediction of the root translation.
-                    let (a, b) = (&out[t - 2].pose, &out[t - 1].pose);
-                    let mut p = *b;
-                    for d in 0..3 {
-                        p.0[d] += b.0[d] - a.0[d];
-                    }
-                    p
+                    let p = kinematics::predict(&out[t - 2].pose, &out[t - 1].pose, 0.5);
+                    self.follow_matte(t, &p, &out[t - 1].pose)
                 }
             };
             let prev = out.last().map(|f| &f.view);
@@ -374,6 +385,10 @@ pub fn track(
         model,
         mattes,
         contours: mattes.iter().map(|m| m.contour()).collect(),
+        centroids: mattes
+            .iter()
+            .map(|m| init::matte_extent(m).map_or([0.0; 2], |e| e.1))
+            .collect(),
         features,
         cam,
         opts,
