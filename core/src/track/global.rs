@@ -119,8 +119,9 @@ pub fn search_chain(
     particles: usize,
     seed: u64,
     swap_margin: f64,
-    score: &dyn Fn(&Pose) -> f64,
+    score: &(dyn Fn(&Pose) -> f64 + Sync),
 ) -> (Pose, f64) {
+    use rayon::prelude::*;
     let idx = dof_indices(&CHAINS[chain]);
     let mut best = (*pose, score(pose));
     if let Some(p) = swapped(pose, chain) {
@@ -133,13 +134,18 @@ pub fn search_chain(
     for (round, sigma) in [0.6f64, 0.3, 0.12].into_iter().enumerate() {
         let normal = Normal::new(0.0, sigma).expect("valid normal");
         let centre = best.0;
-        for _ in 0..particles / (round + 1) {
-            let mut p = centre;
-            for &d in &idx {
-                p.0[d] += normal.sample(&mut rng);
-            }
-            let p = p.clamped();
-            let x = score(&p);
+        let drawn: Vec<Pose> = (0..particles / (round + 1))
+            .map(|_| {
+                let mut p = centre;
+                for &d in &idx {
+                    p.0[d] += normal.sample(&mut rng);
+                }
+                p.clamped()
+            })
+            .collect();
+        // Scored in parallel; the first of equal scores wins, as in a serial scan.
+        let scores: Vec<f64> = drawn.par_iter().map(score).collect();
+        for (p, x) in drawn.into_iter().zip(scores) {
             if x < best.1 {
                 best = (p, x);
             }
