@@ -28,12 +28,23 @@ pub struct TrackArgs {
     /// Temporal smoothing of the pose, σ in frames of a zero-phase Gaussian (0 = off).
     #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
     smooth: f64,
+    /// User pins, a JSON array of `{"frame": N, "view": 0, "vertex": V, "image": [x, y]}`:
+    /// model vertex V projects to pixel position (x, y) (origin top-left, pixel centres at
+    /// +0.5) at frame N. They are fitted with high weight and kept in the track file.
+    #[arg(long)]
+    pins: Option<PathBuf>,
     /// Body model file (default: the embedded model).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Output track file.
     #[arg(short = 'o', long = "out")]
     out: PathBuf,
+}
+
+/// The pins of a `--pins` file.
+fn read_pins(path: &Path) -> Result<Vec<bodyreshape_core::trackfile::Pin>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}: not a pin list: {e}", path.display()))
 }
 
 #[derive(Subcommand)]
@@ -122,6 +133,12 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
     let (grays, mattes) = load_clip(&a.frames, &a.masks)?;
     let opts = TrackOptions {
         keyframes: a.keyframes,
+        pins: a
+            .pins
+            .as_deref()
+            .map(read_pins)
+            .transpose()?
+            .unwrap_or_default(),
         ..Default::default()
     };
     let t0 = std::time::Instant::now();

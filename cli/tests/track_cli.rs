@@ -84,7 +84,109 @@ fn tracks_a_synthetic_walk_and_evaluates_it() {
     let joints = ev["joint_mean_pct_height"].as_f64().unwrap();
     assert!(iou > 0.75, "mean IoU against the true silhouette {iou}");
     assert!(joints < 6.0, "mean joint error {joints} % of body height");
+    pins_pull_the_pinned_frame_to_the_truth(d, &ev);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Joint error (px) of frame `f` in an `eval track` report.
+fn frame_error(ev: &serde_json::Value, f: i64) -> f64 {
+    ev["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["frame"] == f)
+        .unwrap()["joint_mean_px"]
+        .as_f64()
+        .unwrap()
+}
+
+/// Re-track the clip in `d` with seven pins at frame 5 (the vertices nearest the head, elbows,
+/// knees and ankles, where the truth projects them): that frame's joint error must drop well
+/// below the unpinned fit's (`ev`), the pins must be kept in the track file, and a bad pin is
+/// named.
+fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
+    use bodyreshape_core::model::{skeleton::joint, BodyModel};
+    use bodyreshape_core::trackfile::Track;
+    let model = BodyModel::from_bytes(include_bytes!("../../resources/body-model.brm")).unwrap();
+    let truth = Track::read(format!("{d}/truth.track").as_ref(), None).unwrap();
+    let frame = 5;
+    let posed = model.pose(&truth.frame(frame).unwrap().pose, &truth.shape);
+    let joints = [
+        joint::HEAD,
+        joint::L_ELBOW,
+        joint::R_ELBOW,
+        joint::L_KNEE,
+        joint::R_KNEE,
+        joint::L_ANKLE,
+        joint::R_ANKLE,
+    ];
+    let pins: Vec<serde_json::Value> = joints
+        .iter()
+        .map(|&j| {
+            let at = posed.joints[j];
+            let d2 = |p: &[f32; 3]| (0..3).map(|c| (p[c] as f64 - at[c]).powi(2)).sum::<f64>();
+            let v = (0..posed.vertices.len())
+                .min_by(|&a, &b| d2(&posed.vertices[a]).total_cmp(&d2(&posed.vertices[b])))
+                .unwrap();
+            let uv = truth.views[0].project(posed.vertices[v].map(|c| c as f64));
+            serde_json::json!({ "frame": frame, "view": 0, "vertex": v, "image": [uv[0], uv[1]] })
+        })
+        .collect();
+    let pin_file = format!("{d}/pins.json");
+    std::fs::write(&pin_file, serde_json::to_string(&pins).unwrap()).unwrap();
+    let pinned = format!("{d}/pinned.track");
+    let clip = [
+        "track",
+        "--frames",
+        &format!("{d}/frames"),
+        "--masks",
+        &format!("{d}/masks"),
+        "--keyframes",
+        "4",
+    ];
+    let out = run(&[
+        &clip[..],
+        &["--pins", pin_file.as_str(), "-o", pinned.as_str()],
+    ]
+    .concat());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(Track::read(pinned.as_ref(), None).unwrap().pins.len(), 7);
+    let out = run(&[
+        "eval",
+        "track",
+        "--track",
+        &pinned,
+        "--truth",
+        &format!("{d}/truth.track"),
+        "--masks",
+        &format!("{d}/masks"),
+        "--json",
+    ]);
+    let ev_pinned: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (before, after) = (frame_error(ev, frame), frame_error(&ev_pinned, frame));
+    println!("frame {frame} joint error: {before:.2} px unpinned, {after:.2} px pinned");
+    assert!(
+        after < 0.8 * before,
+        "pins at frame {frame}: {before} → {after} px"
+    );
+    // A vertex the model does not have is named.
+    std::fs::write(
+        &pin_file,
+        r#"[{"frame": 5, "view": 0, "vertex": 999999, "image": [10, 10]}]"#,
+    )
+    .unwrap();
+    let out = run(&[
+        &clip[..],
+        &["--pins", pin_file.as_str(), "-o", pinned.as_str()],
+    ]
+    .concat());
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pin 0: vertex 999999"), "{err}");
 }
 
 #[test]

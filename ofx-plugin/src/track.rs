@@ -11,7 +11,7 @@ use crate::shared::{self, TrackCache};
 use bodyreshape_core::model::BodyModel;
 use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{TrackOptions, TrackerError};
-use bodyreshape_core::trackfile::Track;
+use bodyreshape_core::trackfile::{Link, Pin, Track};
 use bodyreshape_core::warp::image::Sample;
 use frames::MatteSource;
 use openfx_sys as k;
@@ -362,6 +362,7 @@ impl Instance {
         else {
             return cancelled();
         };
+        let (pins, links) = user_constraints(self.model, &path, first..=last);
         let run = run::Run {
             model: self.model,
             frames: &grays,
@@ -370,6 +371,7 @@ impl Instance {
             frame_rate,
             options: TrackOptions {
                 keyframes,
+                pins,
                 ..TrackOptions::default()
             },
         };
@@ -379,7 +381,7 @@ impl Instance {
             Err(e) => return Err(ofx::Error::Msg(tracker_error(&e, first))),
         };
         smooth_track(&mut track, smoothing);
-        keep_user_constraints(&mut track, self.model, &path);
+        track.links = links;
         track
             .write(&path)
             .map_err(|e| ofx::Error::Msg(format!("cannot write the track file: {e}")))?;
@@ -414,23 +416,27 @@ fn tracker_error(e: &TrackerError, first: i64) -> String {
     }
 }
 
-/// Pins and links are the user's: a re-track keeps those of the file it replaces that still
-/// fall in the new range (monocular: view 0).
-fn keep_user_constraints(track: &mut Track, model: &BodyModel, path: &Path) {
+/// Pins and links are the user's: a re-track fits the pins of the file it replaces that fall
+/// in the new range and keeps them and the links there (monocular: view 0).
+fn user_constraints(
+    model: &BodyModel,
+    path: &Path,
+    range: std::ops::RangeInclusive<i64>,
+) -> (Vec<Pin>, Vec<Link>) {
     let Ok(old) = Track::read(path, Some(model.hash())) else {
-        return;
+        return (Vec::new(), Vec::new());
     };
-    let range = track.first_frame..=track.last_frame;
-    track.pins = old
+    let pins = old
         .pins
         .into_iter()
         .filter(|p| p.view == 0 && range.contains(&p.frame))
         .collect();
-    track.links = old
+    let links = old
         .links
         .into_iter()
         .filter(|l| l.view == 0 && range.contains(&l.from_frame) && range.contains(&l.to_frame))
         .collect();
+    (pins, links)
 }
 
 fn draw<T: Sample>(

@@ -28,6 +28,8 @@ pub struct FitSettings {
     pub stride: usize,
     pub w_silhouette: f64,
     pub w_feature: f64,
+    /// Weight of a user pin's image residual (not robust: the user is right).
+    pub w_pin: f64,
     /// Residual per radian (or per pixel of root motion) of departure from the predicted pose,
     /// per square root of the number of silhouette residuals (so it keeps its weight relative
     /// to the data whatever the image size).
@@ -44,6 +46,7 @@ impl Default for FitSettings {
             stride: 2,
             w_silhouette: 1.0,
             w_feature: 0.5,
+            w_pin: 5.0,
             w_smooth: 1.0,
             w_shape_prior: 3.0,
             max_distance: 80.0,
@@ -56,6 +59,8 @@ pub struct FrameTarget<'a> {
     pub matte: &'a Mask,
     pub contour: &'a [usize],
     pub features: &'a [SurfaceObs],
+    /// The user's pins at this frame: the surface point must project onto its target.
+    pub pins: &'a [SurfaceObs],
     /// The pose predicted from the previous frames (smoothness anchor).
     pub previous: Option<&'a Pose>,
 }
@@ -265,6 +270,15 @@ fn linearise(
         for (grad, ra) in [([1.0, 0.0], r[0]), ([0.0, 1.0], r[1])] {
             project_row(&mut row, p, &cols, grad, robust);
             ne.add(robust * ra, &row);
+        }
+    }
+    // Pins: r = π(P) − target, at full weight.
+    for f in target.pins {
+        let (p, cols) = pts.surface(f.triangle, f.bary);
+        let uv = cam.project([p.x, p.y, p.z]);
+        for (grad, axis) in [([1.0, 0.0], 0), ([0.0, 1.0], 1)] {
+            project_row(&mut row, p, &cols, grad, s.w_pin);
+            ne.add(s.w_pin * (uv[axis] - f.target[axis]), &row);
         }
     }
     // Priors: smoothness to the previous frame, shape Mahalanobis.

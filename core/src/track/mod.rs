@@ -15,7 +15,7 @@ pub mod smooth;
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose};
 use crate::render::{self, NO_TRIANGLE};
-use crate::trackfile::{FrameTrack, Track, ViewFit};
+use crate::trackfile::{FrameTrack, Pin, Track, ViewFit};
 use fit::{FitSettings, FrameTarget, ModelView, SurfaceObs};
 use image::Gray;
 use mask::Mask;
@@ -33,6 +33,9 @@ pub struct TrackOptions {
     /// How much better (share of the matte area, in score units) a left/right swap must be.
     pub swap_margin: f64,
     pub solve_shape: bool,
+    /// The user's pins (a model vertex ↔ an image point at a frame; view 0); they are kept in
+    /// the track file.
+    pub pins: Vec<Pin>,
 }
 
 impl Default for TrackOptions {
@@ -44,6 +47,7 @@ impl Default for TrackOptions {
             chain_threshold: 2.0,
             swap_margin: 0.01,
             solve_shape: true,
+            pins: Vec::new(),
         }
     }
 }
@@ -51,9 +55,18 @@ impl Default for TrackOptions {
 #[derive(Debug, Clone, PartialEq)]
 pub enum TrackerError {
     NoFrames,
-    SizeMismatch { index: usize },
-    EmptyMatte { index: usize },
+    SizeMismatch {
+        index: usize,
+    },
+    EmptyMatte {
+        index: usize,
+    },
     Aborted,
+    /// Pin `index` of [`TrackOptions::pins`] cannot be used.
+    BadPin {
+        index: usize,
+        why: String,
+    },
 }
 
 impl std::fmt::Display for TrackerError {
@@ -70,6 +83,7 @@ impl std::fmt::Display for TrackerError {
                 write!(f, "frame {index}: the matte is empty (no person to track)")
             }
             TrackerError::Aborted => write!(f, "tracking was aborted"),
+            TrackerError::BadPin { index, why } => write!(f, "pin {index}: {why}"),
         }
     }
 }
@@ -94,6 +108,8 @@ struct Clip<'a> {
     contours: Vec<Vec<usize>>,
     /// Matte centroids (pixels).
     centroids: Vec<[f64; 2]>,
+    /// Pins per frame, as surface points.
+    pins: Vec<Vec<SurfaceObs>>,
     features: Vec<klt::FrameFeatures>,
     cam: Camera,
     opts: &'a TrackOptions,
@@ -134,7 +150,7 @@ impl Clip<'_> {
     }
 
     /// Global score of a pose: silhouette XOR (pixels) plus the robust feature residuals
-    /// (pixels², each capped at 25).
+    /// (pixels², each capped at 25) plus the pins' residuals (pixels², ×[`PIN_SCORE`]).
     fn global_score(
         &self,
         rest: &crate::model::RestShape,
@@ -148,17 +164,18 @@ impl Clip<'_> {
         let features: f64 = obs
             .iter()
             .map(|o| {
-                let tri = self.model.triangles[o.triangle as usize];
-                let mut p = [0.0; 3];
-                for k in 0..3 {
-                    let v = posed[tri[k] as usize];
-                    (0..3).for_each(|c| p[c] += o.bary[k] * v[c] as f64);
-                }
-                let uv = self.cam.project(p);
+                let uv = self.cam.project(surface_point(self.model, &posed, o));
                 ((uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)).min(25.0)
             })
             .sum();
-        global::xor(&view, &self.mattes[t]) as f64 + features
+        let pins: f64 = self.pins[t]
+            .iter()
+            .map(|o| {
+                let uv = self.cam.project(surface_point(self.model, &posed, o));
+                (uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)
+            })
+            .sum();
+        global::xor(&view, &self.mattes[t]) as f64 + features + PIN_SCORE * pins
     }
 
     /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
@@ -177,6 +194,7 @@ impl Clip<'_> {
             matte: &self.mattes[t],
             contour: &self.contours[t],
             features: &obs,
+            pins: &self.pins[t],
             previous: prev.map(|_| start),
         };
         let t0 = Instant::now();
@@ -313,6 +331,7 @@ impl Clip<'_> {
                     matte: &self.mattes[k],
                     contour: &self.contours[k],
                     features: &[],
+                    pins: &self.pins[k],
                     previous: None,
                 };
                 poses[k] =
@@ -335,6 +354,61 @@ impl Clip<'_> {
         progress("keyframes", 3, 3);
         Ok(shape)
     }
+}
+
+/// Weight of a pin's squared residual in the global score, against XOR pixels.
+const PIN_SCORE: f64 = 10.0;
+
+/// The posed 3D point of surface point `o`.
+fn surface_point(model: &BodyModel, posed: &[[f32; 3]], o: &SurfaceObs) -> [f64; 3] {
+    let tri = model.triangles[o.triangle as usize];
+    let mut p = [0.0; 3];
+    for k in 0..3 {
+        let v = posed[tri[k] as usize];
+        (0..3).for_each(|c| p[c] += o.bary[k] * v[c] as f64);
+    }
+    p
+}
+
+/// The pins per frame index of a clip of `n` frames from `first_frame`, as surface points (a
+/// triangle holding the vertex, with that corner's weight 1).
+fn pins_by_frame(
+    model: &BodyModel,
+    pins: &[Pin],
+    first_frame: i64,
+    n: usize,
+) -> Result<Vec<Vec<SurfaceObs>>, TrackerError> {
+    let mut out = vec![Vec::new(); n];
+    for (index, p) in pins.iter().enumerate() {
+        let bad = |why: String| TrackerError::BadPin { index, why };
+        let t = p.frame - first_frame;
+        if t < 0 || t >= n as i64 {
+            return Err(bad(format!("frame {} is outside the clip", p.frame)));
+        }
+        if p.view != 0 {
+            return Err(bad(format!(
+                "view {} (monocular tracking has view 0)",
+                p.view
+            )));
+        }
+        if !p.image.iter().all(|v| v.is_finite()) {
+            return Err(bad("the image point is not finite".into()));
+        }
+        let (triangle, corner) = model
+            .triangles
+            .iter()
+            .enumerate()
+            .find_map(|(i, tri)| tri.iter().position(|&v| v == p.vertex).map(|c| (i, c)))
+            .ok_or_else(|| bad(format!("vertex {} is not on the model's surface", p.vertex)))?;
+        let mut bary = [0.0; 3];
+        bary[corner] = 1.0;
+        out[t as usize].push(SurfaceObs {
+            triangle: triangle as u32,
+            bary,
+            target: p.image,
+        });
+    }
+    Ok(out)
 }
 
 /// Facing directions tried in full at the first frame.
@@ -390,6 +464,7 @@ pub fn track(
             .map(|m| init::matte_extent(m).map_or([0.0; 2], |e| e.1))
             .collect(),
         features,
+        pins: pins_by_frame(model, &opts.pins, first_frame, n)?,
         cam,
         opts,
     };
@@ -424,6 +499,7 @@ pub fn track(
         frame_rate,
     );
     track.first_frame = first_frame;
+    track.pins = opts.pins.clone();
     track.last_frame = first_frame + n as i64 - 1;
     track.frames = fits
         .iter()
