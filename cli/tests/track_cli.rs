@@ -100,8 +100,8 @@ fn frame_error(ev: &serde_json::Value, f: i64) -> f64 {
         .unwrap()
 }
 
-/// Re-track the clip in `d` with seven pins at frame 5 (the vertices nearest the head, elbows,
-/// knees and ankles, where the truth projects them): that frame's joint error must drop well
+/// Re-track the clip in `d` with seven pins at frame 5 (`joint::PIN_SET`: the vertices nearest
+/// the head, elbows, knees and ankles, where the truth projects them): that frame's joint error must drop well
 /// below the unpinned fit's (`ev`), the pins must be kept in the track file, and a bad pin is
 /// named.
 fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
@@ -110,28 +110,8 @@ fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
     let model = BodyModel::from_bytes(include_bytes!("../../resources/body-model.brm")).unwrap();
     let truth = Track::read(format!("{d}/truth.track").as_ref(), None).unwrap();
     let frame = 5;
-    let posed = model.pose(&truth.frame(frame).unwrap().pose, &truth.shape);
-    let joints = [
-        joint::HEAD,
-        joint::L_ELBOW,
-        joint::R_ELBOW,
-        joint::L_KNEE,
-        joint::R_KNEE,
-        joint::L_ANKLE,
-        joint::R_ANKLE,
-    ];
-    let pins: Vec<serde_json::Value> = joints
-        .iter()
-        .map(|&j| {
-            let at = posed.joints[j];
-            let d2 = |p: &[f32; 3]| (0..3).map(|c| (p[c] as f64 - at[c]).powi(2)).sum::<f64>();
-            let v = (0..posed.vertices.len())
-                .min_by(|&a, &b| d2(&posed.vertices[a]).total_cmp(&d2(&posed.vertices[b])))
-                .unwrap();
-            let uv = truth.views[0].project(posed.vertices[v].map(|c| c as f64));
-            serde_json::json!({ "frame": frame, "view": 0, "vertex": v, "image": [uv[0], uv[1]] })
-        })
-        .collect();
+    let pins =
+        bodyreshape_core::eval::pins_from_truth(&model, &truth, frame, 0, &joint::PIN_SET).unwrap();
     let pin_file = format!("{d}/pins.json");
     std::fs::write(&pin_file, serde_json::to_string(&pins).unwrap()).unwrap();
     let pinned = format!("{d}/pinned.track");

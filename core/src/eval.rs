@@ -217,3 +217,36 @@ fn rms_second_difference(series: &[(i64, Vec<[f64; 2]>)]) -> f64 {
         (sum / n as f64).sqrt()
     }
 }
+
+/// Pins where a perfect user would put them: at `frame` of view `view`, for each joint in
+/// `joints`, the model vertex nearest that joint of the `truth` pose, at its true projection.
+/// For testing and measuring the pin workflow on synthetic clips.
+pub fn pins_from_truth(
+    model: &BodyModel,
+    truth: &Track,
+    frame: i64,
+    view: usize,
+    joints: &[usize],
+) -> Option<Vec<crate::trackfile::Pin>> {
+    let posed = model.pose(&truth.frame(frame)?.pose, &truth.shape);
+    let cam = truth.views.get(view)?;
+    Some(
+        joints
+            .iter()
+            .map(|&j| {
+                let at = posed.joints[j];
+                let d2 = |p: &[f32; 3]| (0..3).map(|c| (p[c] as f64 - at[c]).powi(2)).sum::<f64>();
+                let v = (0..posed.vertices.len())
+                    .min_by(|&a, &b| d2(&posed.vertices[a]).total_cmp(&d2(&posed.vertices[b])))
+                    .expect("the model has vertices");
+                let uv = cam.project(posed.vertices[v].map(|c| c as f64));
+                crate::trackfile::Pin {
+                    frame,
+                    view: view as u32,
+                    vertex: v as u32,
+                    image: [uv[0], uv[1]],
+                }
+            })
+            .collect(),
+    )
+}

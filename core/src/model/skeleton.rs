@@ -48,6 +48,8 @@ pub mod joint {
     pub const R_KNEE: usize = 12;
     pub const L_ANKLE: usize = 13;
     pub const R_ANKLE: usize = 14;
+    /// The joints a user would pin first: head, elbows, knees, ankles.
+    pub const PIN_SET: [usize; 7] = [HEAD, L_ELBOW, R_ELBOW, L_KNEE, R_KNEE, L_ANKLE, R_ANKLE];
 }
 
 /// Parent of each joint; the pelvis is the root. Parents precede children.
