@@ -12,6 +12,21 @@ fn run(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// `bodyreshape track` on the clip in folder `d` (4 keyframes), with `extra` arguments.
+fn track_clip(d: &str, extra: &[&str]) -> std::process::Output {
+    let (frames, masks) = (format!("{d}/frames"), format!("{d}/masks"));
+    let args = [
+        "track",
+        "--frames",
+        &frames,
+        "--masks",
+        &masks,
+        "--keyframes",
+        "4",
+    ];
+    run(&[&args[..], extra].concat())
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("br-track-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -43,17 +58,7 @@ fn tracks_a_synthetic_walk_and_evaluates_it() {
         String::from_utf8_lossy(&out.stderr)
     );
     let fit = format!("{d}/fit.track");
-    let out = run(&[
-        "track",
-        "--frames",
-        &format!("{d}/frames"),
-        "--masks",
-        &format!("{d}/masks"),
-        "--keyframes",
-        "4",
-        "-o",
-        &fit,
-    ]);
+    let out = track_clip(d, &["-o", &fit]);
     assert!(
         out.status.success(),
         "{}",
@@ -115,20 +120,7 @@ fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
     let pin_file = format!("{d}/pins.json");
     std::fs::write(&pin_file, serde_json::to_string(&pins).unwrap()).unwrap();
     let pinned = format!("{d}/pinned.track");
-    let clip = [
-        "track",
-        "--frames",
-        &format!("{d}/frames"),
-        "--masks",
-        &format!("{d}/masks"),
-        "--keyframes",
-        "4",
-    ];
-    let out = run(&[
-        &clip[..],
-        &["--pins", pin_file.as_str(), "-o", pinned.as_str()],
-    ]
-    .concat());
+    let out = track_clip(d, &["--pins", &pin_file, "-o", &pinned]);
     assert!(
         out.status.success(),
         "{}",
@@ -159,11 +151,7 @@ fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
         r#"[{"frame": 5, "view": 0, "vertex": 999999, "image": [10, 10]}]"#,
     )
     .unwrap();
-    let out = run(&[
-        &clip[..],
-        &["--pins", pin_file.as_str(), "-o", pinned.as_str()],
-    ]
-    .concat());
+    let out = track_clip(d, &["--pins", &pin_file, "-o", &pinned]);
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("pin 0: vertex 999999"), "{err}");
