@@ -55,27 +55,29 @@ pub fn rasterize(
         if area == 0.0 {
             continue;
         }
-        let x0 = (a[0].min(b[0]).min(c[0]) - 0.5).ceil().max(0.0);
-        let x1 = (a[0].max(b[0]).max(c[0]) - 0.5)
-            .floor()
-            .min(width as f64 - 1.0);
-        let y0 = (a[1].min(b[1]).min(c[1]) - 0.5).ceil().max(0.0);
-        let y1 = (a[1].max(b[1]).max(c[1]) - 0.5)
-            .floor()
-            .min(height as f64 - 1.0);
+        // Pixel centres x + ½ in [min, max]: x from ⌈min − ½⌉ to ⌊max − ½⌋, clipped to the
+        // image (clamped first, so the inline floor below sees small values).
+        let (w, h) = (width as f64, height as f64);
+        let x0 = ceil_small((a[0].min(b[0]).min(c[0]) - 0.5).clamp(-1.0, w)).max(0);
+        let x1 = floor_small((a[0].max(b[0]).max(c[0]) - 0.5).clamp(-1.0, w)).min(width as i64 - 1);
+        let y0 = ceil_small((a[1].min(b[1]).min(c[1]) - 0.5).clamp(-1.0, h)).max(0);
+        let y1 =
+            floor_small((a[1].max(b[1]).max(c[1]) - 0.5).clamp(-1.0, h)).min(height as i64 - 1);
         if x0 > x1 || y0 > y1 {
             continue;
         }
+        // w_i = e_i / area ≥ 0 exactly when e_i · sign(area) ≥ 0: the division is done only
+        // for covered pixels, with the same operands as before.
+        let sign = area.signum();
         for y in y0 as usize..=y1 as usize {
             let py = y as f64 + 0.5;
             for x in x0 as usize..=x1 as usize {
                 let px = x as f64 + 0.5;
-                let w0 = edge(b, c, px, py) / area;
-                let w1 = edge(c, a, px, py) / area;
-                let w2 = edge(a, b, px, py) / area;
-                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                let (e0, e1, e2) = (edge(b, c, px, py), edge(c, a, px, py), edge(a, b, px, py));
+                if e0 * sign < 0.0 || e1 * sign < 0.0 || e2 * sign < 0.0 {
                     continue;
                 }
+                let (w0, w1, w2) = (e0 / area, e1 / area, e2 / area);
                 let z = w0 * a[2] + w1 * b[2] + w2 * c[2];
                 let i = y * width + x;
                 if z < vis.depth[i] {
@@ -87,6 +89,20 @@ pub fn rasterize(
         }
     }
     vis
+}
+
+/// `v.floor()` for finite |v| < 2⁵³ without a libm call (baseline x86-64 has no rounding
+/// instruction, and this runs for every triangle).
+#[inline(always)]
+fn floor_small(v: f64) -> i64 {
+    let i = v as i64;
+    i - ((i as f64) > v) as i64
+}
+
+/// `v.ceil()` for finite |v| < 2⁵³, as [`floor_small`].
+#[inline(always)]
+fn ceil_small(v: f64) -> i64 {
+    -floor_small(-v)
 }
 
 #[cfg(test)]
