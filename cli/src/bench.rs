@@ -56,33 +56,33 @@ pub(crate) fn cpu_ms() -> Option<f64> {
     Some(ticks * 10.0) // USER_HZ = 100
 }
 
+/// Wall time of one run of `f`, in ms.
+fn once(f: &mut dyn FnMut()) -> f64 {
+    let s = Instant::now();
+    f();
+    s.elapsed().as_secs_f64() * 1e3
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
 /// Median wall time of `reps` runs of `f` after one warm-up run, and the
 /// mean CPU time per run (all threads; `None` off Linux), in ms. On a busy
 /// machine the wall time grows but the CPU time stays the work done.
 fn time_ms(reps: usize, mut f: impl FnMut()) -> (f64, Option<f64>) {
-    f();
+    once(&mut f);
     let c0 = cpu_ms();
-    let mut t: Vec<f64> = (0..reps.max(1))
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
+    let t: Vec<f64> = (0..reps.max(1)).map(|_| once(&mut f)).collect();
     let cpu = c0.zip(cpu_ms()).map(|(a, b)| (b - a) / t.len() as f64);
-    t.sort_by(|a, b| a.total_cmp(b));
-    (t[t.len() / 2], cpu)
+    (median(t), cpu)
 }
 
 /// `f` and `g` run alternately `reps` times after one warm-up each, so both
 /// see the same machine state: their median wall times and the median of
 /// the per-pair ratios f/g, in ms.
 fn time_pair(reps: usize, mut f: impl FnMut(), mut g: impl FnMut()) -> (f64, f64, f64) {
-    let once = |h: &mut dyn FnMut()| {
-        let s = Instant::now();
-        h();
-        s.elapsed().as_secs_f64() * 1e3
-    };
     once(&mut f);
     once(&mut g);
     let (mut tf, mut tg, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
@@ -92,10 +92,6 @@ fn time_pair(reps: usize, mut f: impl FnMut(), mut g: impl FnMut()) -> (f64, f64
         tg.push(b);
         ratio.push(a / b);
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(|a, b| a.total_cmp(b));
-        v[v.len() / 2]
-    };
     (median(tf), median(tg), median(ratio))
 }
 
@@ -145,6 +141,7 @@ fn warp(opts: &WarpBench) -> Result<(), String> {
         let mut dv = ImageViewMut::packed(dst, r, 4).expect("packed view");
         warp_cpu(p, cons, &sv, &mut dv, r).expect("valid warp");
     };
+    // CPU time of the grid alone (the alternated runs below mix in the copy).
     let (_, grid_f32_cpu) = time_ms(opts.reps, || run(&grid, &mut dst));
     let (exact_f32, _) = time_ms(opts.reps.min(3), || run(&exact, &mut dst));
     // Grid and copy alternate, into their own outputs.

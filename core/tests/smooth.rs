@@ -6,7 +6,7 @@ mod common;
 
 use bodyreshape_core::eval::jitter;
 use bodyreshape_core::model::{Pose, DOFS, JOINT_COUNT};
-use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+use bodyreshape_core::synth::{Scene, SynthOptions};
 use bodyreshape_core::track::smooth::{smooth_run, smooth_track};
 use bodyreshape_core::trackfile::Track;
 use common::model;
@@ -71,18 +71,8 @@ fn the_end_frames_are_smoothed_too() {
 #[test]
 fn smoothing_removes_fitting_jitter_without_raising_the_joint_error() {
     let m = model();
-    let opts = SynthOptions {
-        motion: Motion::Walk,
-        views: 1,
-        frames: 48,
-        width: 640,
-        height: 360,
-        seed: 1,
-        fps: 25.0,
-        mask_noise: 0.0,
-        motion_blur: false,
-        sensor_noise: 0.0,
-    };
+    // The default clip: a 48-frame 640×360 walk, seed 1, exact mattes.
+    let opts = SynthOptions::default();
     let scene = Scene::new(m, &opts).unwrap();
     let truth = scene.track();
     // Per-frame fitting noise: 1.5° on every angle, 4 mm on the root position.

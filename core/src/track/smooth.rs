@@ -95,12 +95,12 @@ pub fn smooth_run(poses: &[Pose], sigma: f64) -> Vec<Pose> {
             let mut sum = [0.0; crate::model::POSE_DOFS];
             // The root rotation in the tangent space at frame t: rotation vectors of
             // q_t⁻¹ q_s, linear in s for a steady turn, so the fit keeps it.
-            let mut r = Vector3::zeros();
+            let (mut r, inv) = (Vector3::zeros(), quats[t].inverse());
             for (s, &w) in (lo..).zip(&c) {
                 for (a, v) in sum.iter_mut().zip(poses[s].0) {
                     *a += w * v;
                 }
-                r += (quats[t].inverse() * quats[s]).scaled_axis() * w;
+                r += (inv * quats[s]).scaled_axis() * w;
             }
             let mut p = Pose(sum);
             let v = nearest_turn(

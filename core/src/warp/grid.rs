@@ -1,6 +1,8 @@
 //! Grid mode: evaluate MLS at nodes every k pixels, bilinearly interpolate
-//! the displacement in between (along x at the node rows, then along y). Exact mode is the same code with k = 1
-//! (every pixel centre is a node and the interpolation weights are 0).
+//! the displacement in between (coarse cells along x at their node rows,
+//! then along y; fine-lattice cells along y, then x). Exact mode is the same
+//! code with k = 1 (every pixel centre is a node and the interpolation
+//! weights are 0).
 //!
 //! With α = 1 the MLS field has a narrow bump around every constraint (w_i
 //! grows like 1/r², so f reaches the constraint's own displacement within a
