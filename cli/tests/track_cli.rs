@@ -27,6 +27,14 @@ fn track_clip(d: &str, extra: &[&str]) -> std::process::Output {
     run(&[&args[..], extra].concat())
 }
 
+/// `bodyreshape eval track --json` of `track` against the truth and mattes of the clip in `d`.
+fn eval_clip(d: &str, track: &str) -> std::process::Output {
+    let (truth, masks) = (format!("{d}/truth.track"), format!("{d}/masks"));
+    run(&[
+        "eval", "track", "--track", track, "--truth", &truth, "--masks", &masks, "--json",
+    ])
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("br-track-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -67,17 +75,7 @@ fn tracks_a_synthetic_walk_and_evaluates_it() {
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["frames"], 8);
     assert!(summary["stages"]["local"].as_f64().unwrap() > 0.0);
-    let out = run(&[
-        "eval",
-        "track",
-        "--track",
-        &fit,
-        "--truth",
-        &format!("{d}/truth.track"),
-        "--masks",
-        &format!("{d}/masks"),
-        "--json",
-    ]);
+    let out = eval_clip(d, &fit);
     assert!(
         out.status.success(),
         "{}",
@@ -127,17 +125,7 @@ fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_eq!(Track::read(pinned.as_ref(), None).unwrap().pins.len(), 7);
-    let out = run(&[
-        "eval",
-        "track",
-        "--track",
-        &pinned,
-        "--truth",
-        &format!("{d}/truth.track"),
-        "--masks",
-        &format!("{d}/masks"),
-        "--json",
-    ]);
+    let out = eval_clip(d, &pinned);
     let ev_pinned: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let (before, after) = (frame_error(ev, frame), frame_error(&ev_pinned, frame));
     println!("frame {frame} joint error: {before:.2} px unpinned, {after:.2} px pinned");
