@@ -275,7 +275,7 @@ fn visible(vis: &render::Visibility, p: [f64; 3]) -> bool {
                 return true;
             }
             let i = y as usize * vis.width + x as usize;
-            if vis.triangle[i] == NO_TRIANGLE || vis.depth[i] >= p[2] - VISIBILITY_SLACK {
+            if vis.triangle(i) == NO_TRIANGLE || vis.depth(i) >= p[2] - VISIBILITY_SLACK {
                 return true;
             }
         }

@@ -4,7 +4,7 @@
 
 mod raster;
 
-pub use raster::{rasterize, Visibility, NO_TRIANGLE};
+pub use raster::{coverage, rasterize, Coverage, Visibility, Window, NO_TRIANGLE};
 
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose};

@@ -4,22 +4,100 @@
 
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
+/// A pixel rectangle [x0, x1) × [y0, y1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Window {
+    pub x0: usize,
+    pub y0: usize,
+    pub x1: usize,
+    pub y1: usize,
+}
+
+impl Window {
+    pub fn width(&self) -> usize {
+        self.x1 - self.x0
+    }
+
+    /// Pixel indices (rows of an image `stride` wide) of the window, row by row.
+    pub fn pixels(&self, stride: usize) -> impl Iterator<Item = usize> + '_ {
+        (self.y0..self.y1).flat_map(move |y| (self.x0..self.x1).map(move |x| y * stride + x))
+    }
+}
+
+/// What the rasteriser sees at each pixel of an image. The buffers cover only the window
+/// around the drawn triangles (the body is a small part of a frame); every pixel outside it
+/// shows no triangle. Accessors take image pixel indices.
 pub struct Visibility {
     pub width: usize,
     pub height: usize,
-    /// Triangle seen at each pixel, or [`NO_TRIANGLE`].
-    pub triangle: Vec<u32>,
-    /// Barycentric weights of the triangle's second and third vertex at the pixel centre.
-    pub bary: Vec<[f32; 2]>,
-    pub depth: Vec<f64>,
+    pub window: Window,
+    triangle: Vec<u32>,
+    bary: Vec<[f32; 2]>,
+    depth: Vec<f64>,
 }
 
 impl Visibility {
-    pub fn mask(&self) -> Vec<u8> {
-        self.triangle
-            .iter()
-            .map(|&t| if t == NO_TRIANGLE { 0 } else { 255 })
+    /// Index into the window buffers of image pixel i.
+    #[inline]
+    fn local(&self, i: usize) -> Option<usize> {
+        let (x, y) = (i % self.width, i / self.width);
+        let w = &self.window;
+        (x >= w.x0 && x < w.x1 && y >= w.y0 && y < w.y1)
+            .then(|| (y - w.y0) * w.width() + (x - w.x0))
+    }
+
+    /// Triangle seen at image pixel i, or [`NO_TRIANGLE`].
+    #[inline]
+    pub fn triangle(&self, i: usize) -> u32 {
+        self.local(i).map_or(NO_TRIANGLE, |l| self.triangle[l])
+    }
+
+    /// Barycentric weights of the triangle's second and third vertex at pixel i's centre.
+    pub fn bary(&self, i: usize) -> [f32; 2] {
+        self.local(i).map_or([0.0; 2], |l| self.bary[l])
+    }
+
+    /// Depth of the surface seen at pixel i (infinite where there is none).
+    pub fn depth(&self, i: usize) -> f64 {
+        self.local(i).map_or(f64::INFINITY, |l| self.depth[l])
+    }
+
+    /// The covered pixels (image index, triangle), in image order.
+    pub fn covered(&self) -> impl Iterator<Item = (usize, u32)> + '_ {
+        self.window
+            .pixels(self.width)
+            .zip(&self.triangle)
+            .filter(|(_, &t)| t != NO_TRIANGLE)
+            .map(|(i, &t)| (i, t))
+    }
+
+    /// Covered pixels with an uncovered 4-neighbour or on the image border, in image order.
+    pub fn contour(&self) -> Vec<usize> {
+        let (w, h) = (self.width, self.height);
+        let inside = |i: usize| self.triangle(i) != NO_TRIANGLE;
+        self.covered()
+            .map(|(i, _)| i)
+            .filter(|&i| {
+                let (x, y) = (i % w, i / w);
+                x == 0
+                    || y == 0
+                    || x == w - 1
+                    || y == h - 1
+                    || !inside(i - 1)
+                    || !inside(i + 1)
+                    || !inside(i - w)
+                    || !inside(i + w)
+            })
             .collect()
+    }
+
+    /// 0 / 255 per image pixel.
+    pub fn mask(&self) -> Vec<u8> {
+        let mut m = vec![0u8; self.width * self.height];
+        for (i, _) in self.covered() {
+            m[i] = 255;
+        }
+        m
     }
 }
 
@@ -32,63 +110,189 @@ pub fn rasterize(
     height: usize,
     min_depth: f64,
 ) -> Visibility {
-    let n = width * height;
+    let (corners, window) = corners(uvz, width, height, min_depth);
+    let n = window.width() * (window.y1 - window.y0);
     let mut vis = Visibility {
         width,
         height,
+        window,
         triangle: vec![NO_TRIANGLE; n],
         bary: vec![[0.0; 2]; n],
         depth: vec![f64::INFINITY; n],
     };
+    scan(
+        uvz,
+        &corners,
+        triangles,
+        [width, height],
+        window,
+        |ti, i, e, area, z| {
+            let (w0, w1, w2) = (e[0] / area, e[1] / area, e[2] / area);
+            let z = w0 * z[0] + w1 * z[1] + w2 * z[2];
+            if z < vis.depth[i] {
+                vis.depth[i] = z;
+                vis.triangle[i] = ti as u32;
+                vis.bary[i] = [w1 as f32, w2 as f32];
+            }
+        },
+    );
+    vis
+}
+
+/// Which pixels of an image the drawn triangles cover: the pixel set of [`rasterize`],
+/// without depths or barycentrics (for silhouette scores).
+pub struct Coverage {
+    pub width: usize,
+    pub window: Window,
+    inside: Vec<bool>,
+}
+
+impl Coverage {
+    /// The covered pixels' image indices, in image order.
+    pub fn covered(&self) -> impl Iterator<Item = usize> + '_ {
+        self.window
+            .pixels(self.width)
+            .zip(&self.inside)
+            .filter_map(|(i, &b)| b.then_some(i))
+    }
+}
+
+/// The coverage of projected vertices, as [`rasterize`] would draw them.
+pub fn coverage(
+    uvz: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    width: usize,
+    height: usize,
+    min_depth: f64,
+) -> Coverage {
+    let (corners, window) = corners(uvz, width, height, min_depth);
+    let mut inside = vec![false; window.width() * (window.y1 - window.y0)];
+    scan(
+        uvz,
+        &corners,
+        triangles,
+        [width, height],
+        window,
+        |_, i, _, _, _| inside[i] = true,
+    );
+    Coverage {
+        width,
+        window,
+        inside,
+    }
+}
+
+/// A projected vertex as the scan sees it: whether triangles through it are drawn, and the
+/// first and last pixel index whose centre lies at or beyond it on each axis, ⌈c − ½⌉ and
+/// ⌊c − ½⌋ (clamped first to [−1, size], so the inline floor sees small values). A triangle's
+/// pixel bounds are the min / max over its corners (rounding and ⌈⌉ are monotone).
+#[derive(Clone, Copy)]
+struct Corner {
+    drawn: bool,
+    first: [i64; 2],
+    last: [i64; 2],
+}
+
+/// The corners of projected vertices and the window holding every drawable triangle (the
+/// drawable vertices' pixel bounds, clipped to the image; empty when nothing can be drawn).
+fn corners(uvz: &[[f64; 3]], width: usize, height: usize, min_depth: f64) -> (Vec<Corner>, Window) {
+    let size = [width as f64, height as f64];
+    let mut first = [i64::MAX; 2];
+    let mut last = [i64::MIN; 2];
+    let corners = uvz
+        .iter()
+        .map(|p| {
+            let drawn = !(p[2] < min_depth) && p.iter().all(|v| v.is_finite());
+            let mut c = Corner {
+                drawn,
+                first: [0; 2],
+                last: [0; 2],
+            };
+            if drawn {
+                for a in 0..2 {
+                    let v = (p[a] - 0.5).clamp(-1.0, size[a]);
+                    c.first[a] = ceil_small(v);
+                    c.last[a] = floor_small(v);
+                    first[a] = first[a].min(c.first[a]);
+                    last[a] = last[a].max(c.last[a]);
+                }
+            }
+            c
+        })
+        .collect();
+    let span = |a: usize, n: usize| {
+        if first[a] > last[a] {
+            return (0, 0);
+        }
+        let hi = (last[a] + 1).clamp(0, n as i64) as usize;
+        ((first[a].max(0) as usize).min(hi), hi)
+    };
+    let (x0, x1) = span(0, width);
+    let (y0, y1) = span(1, height);
+    (corners, Window { x0, y0, x1, y1 })
+}
+
+/// Calls `pixel(triangle, window index, edge values, signed area, vertex depths)` for every
+/// pixel centre inside or on the edge of each drawable triangle, in triangle order. `window`
+/// holds every drawable triangle ([`corners`]).
+#[inline(always)]
+fn scan(
+    uvz: &[[f64; 3]],
+    corners: &[Corner],
+    triangles: &[[u32; 3]],
+    [width, height]: [usize; 2],
+    window: Window,
+    mut pixel: impl FnMut(usize, usize, [f64; 3], f64, [f64; 3]),
+) {
     let edge = |a: [f64; 3], b: [f64; 3], x: f64, y: f64| {
         (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0])
     };
     for (ti, t) in triangles.iter().enumerate() {
+        let [ca, cb, cc] = t.map(|i| corners[i as usize]);
+        if !(ca.drawn && cb.drawn && cc.drawn) {
+            continue;
+        }
+        // Pixel centres inside the triangle's bounding box, clipped to the image.
+        let x0 = ca.first[0].min(cb.first[0]).min(cc.first[0]).max(0);
+        let x1 = ca.last[0]
+            .max(cb.last[0])
+            .max(cc.last[0])
+            .min(width as i64 - 1);
+        let y0 = ca.first[1].min(cb.first[1]).min(cc.first[1]).max(0);
+        let y1 = ca.last[1]
+            .max(cb.last[1])
+            .max(cc.last[1])
+            .min(height as i64 - 1);
+        if x0 > x1 || y0 > y1 {
+            continue;
+        }
         let [a, b, c] = t.map(|i| uvz[i as usize]);
-        if a[2] < min_depth || b[2] < min_depth || c[2] < min_depth {
-            continue;
-        }
-        if !(a.iter().chain(&b).chain(&c).all(|v| v.is_finite())) {
-            continue;
-        }
         let area = edge(a, b, c[0], c[1]);
         if area == 0.0 {
             continue;
         }
-        // Pixel centres x + ½ in [min, max]: x from ⌈min − ½⌉ to ⌊max − ½⌋, clipped to the
-        // image (clamped first, so the inline floor below sees small values).
-        let (w, h) = (width as f64, height as f64);
-        let x0 = ceil_small((a[0].min(b[0]).min(c[0]) - 0.5).clamp(-1.0, w)).max(0);
-        let x1 = floor_small((a[0].max(b[0]).max(c[0]) - 0.5).clamp(-1.0, w)).min(width as i64 - 1);
-        let y0 = ceil_small((a[1].min(b[1]).min(c[1]) - 0.5).clamp(-1.0, h)).max(0);
-        let y1 =
-            floor_small((a[1].max(b[1]).max(c[1]) - 0.5).clamp(-1.0, h)).min(height as i64 - 1);
-        if x0 > x1 || y0 > y1 {
-            continue;
-        }
-        // w_i = e_i / area ≥ 0 exactly when e_i · sign(area) ≥ 0: the division is done only
-        // for covered pixels, with the same operands as before.
+        // w_i = e_i / area ≥ 0 exactly when e_i · sign(area) ≥ 0, so callers divide only
+        // for covered pixels.
         let sign = area.signum();
         for y in y0 as usize..=y1 as usize {
             let py = y as f64 + 0.5;
+            let row = (y - window.y0) * window.width();
             for x in x0 as usize..=x1 as usize {
                 let px = x as f64 + 0.5;
                 let (e0, e1, e2) = (edge(b, c, px, py), edge(c, a, px, py), edge(a, b, px, py));
                 if e0 * sign < 0.0 || e1 * sign < 0.0 || e2 * sign < 0.0 {
                     continue;
                 }
-                let (w0, w1, w2) = (e0 / area, e1 / area, e2 / area);
-                let z = w0 * a[2] + w1 * b[2] + w2 * c[2];
-                let i = y * width + x;
-                if z < vis.depth[i] {
-                    vis.depth[i] = z;
-                    vis.triangle[i] = ti as u32;
-                    vis.bary[i] = [w1 as f32, w2 as f32];
-                }
+                pixel(
+                    ti,
+                    row + x - window.x0,
+                    [e0, e1, e2],
+                    area,
+                    [a[2], b[2], c[2]],
+                );
             }
         }
     }
-    vis
 }
 
 /// `v.floor()` for finite |v| < 2⁵³ without a libm call (baseline x86-64 has no rounding
@@ -121,9 +325,20 @@ mod tests {
         let t = [[0, 1, 2], [0, 2, 3]];
         let vis = rasterize(&v, &t, 8, 8, f64::NEG_INFINITY);
         assert_eq!(vis.mask().iter().filter(|&&m| m != 0).count(), 12);
-        assert_eq!(vis.triangle[2 * 8 + 5], 0);
-        assert_eq!(vis.triangle[4 * 8 + 2], 1);
-        assert_eq!(vis.triangle[8 + 3], NO_TRIANGLE);
+        assert_eq!(vis.triangle(2 * 8 + 5), 0);
+        assert_eq!(vis.triangle(4 * 8 + 2), 1);
+        assert_eq!(vis.triangle(8 + 3), NO_TRIANGLE);
+        // The buffers cover the square's pixels only.
+        assert_eq!(
+            vis.window,
+            Window {
+                x0: 2,
+                y0: 2,
+                x1: 6,
+                y1: 5
+            }
+        );
+        assert_eq!(vis.contour().len(), 10);
     }
 
     #[test]
@@ -132,9 +347,9 @@ mod tests {
         let near = [[0.0, 0.0, 1.0], [8.0, 0.0, 1.0], [0.0, 8.0, 1.0]];
         let v: Vec<[f64; 3]> = far.into_iter().chain(near).collect();
         let vis = rasterize(&v, &[[0, 1, 2], [3, 4, 5]], 8, 8, f64::NEG_INFINITY);
-        assert_eq!(vis.triangle[8 + 1], 1);
-        assert_eq!(vis.depth[8 + 1], 1.0);
+        assert_eq!(vis.triangle(8 + 1), 1);
+        assert_eq!(vis.depth(8 + 1), 1.0);
         let clipped = rasterize(&v, &[[0, 1, 2], [3, 4, 5]], 8, 8, 2.0);
-        assert_eq!(clipped.triangle[8 + 1], 0);
+        assert_eq!(clipped.triangle(8 + 1), 0);
     }
 }

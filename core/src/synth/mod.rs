@@ -185,13 +185,9 @@ impl<'m> Scene<'m> {
         let vis = render::rasterize_view(cam, &uvz, &self.model.triangles);
         let normals = vertex_normals(&posed, &self.model.triangles, self.orientation);
         let mut img = self.backgrounds[view].clone();
-        for (i, px) in img.iter_mut().enumerate() {
-            let t = vis.triangle[i];
-            if t == render::NO_TRIANGLE {
-                continue;
-            }
+        for (i, t) in vis.covered() {
             let tri = self.model.triangles[t as usize];
-            let [b1, b2] = vis.bary[i].map(|b| b as f64);
+            let [b1, b2] = vis.bary(i).map(|b| b as f64);
             let w = [1.0 - b1 - b2, b1, b2];
             let lerp = |a: &dyn Fn(usize) -> [f64; 3]| {
                 let mut o = [0.0; 3];
@@ -207,7 +203,7 @@ impl<'m> Scene<'m> {
             let main = (0..3).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap_or(0);
             let region: Region = self.appearance.region[tri[main] as usize];
             let c = appearance::shade(self.appearance.albedo(region, p), n.map(|x| x / len));
-            *px = c.map(|v| v as f32);
+            img[i] = c.map(|v| v as f32);
         }
         (img, vis)
     }

@@ -6,10 +6,10 @@
 //! re-established after every accepted step (ICP style).
 
 use super::kinematics::{apply_step, Kinematics};
-use super::mask::{self, feature_transform, Mask};
+use super::mask::{feature_transform, Mask};
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape, POSE_DOFS};
-use crate::render::{self, Visibility, NO_TRIANGLE};
+use crate::render::{self, Visibility};
 use nalgebra::{DMatrix, DVector, Vector3};
 use std::collections::HashMap;
 
@@ -75,10 +75,22 @@ pub fn model_view(model: &BodyModel, rest: &RestShape, pose: &Pose, cam: &Camera
     let mut posed = Vec::new();
     model.pose_rest(pose, rest, &mut posed);
     let uvz = render::project(cam, &posed);
-    let [w, h] = cam.image_size();
     let vis = render::rasterize_view(cam, &uvz, &model.triangles);
-    let contour = mask::contour(w as usize, h as usize, |i| vis.triangle[i] != NO_TRIANGLE);
+    let contour = vis.contour();
     ModelView { vis, contour }
+}
+
+/// The model's silhouette at a pose, as the pixels it covers.
+pub fn coverage(model: &BodyModel, posed: &[[f32; 3]], cam: &Camera) -> render::Coverage {
+    let [w, h] = cam.image_size();
+    let uvz = render::project(cam, posed);
+    render::coverage(
+        &uvz,
+        &model.triangles,
+        w as usize,
+        h as usize,
+        render::min_depth(cam),
+    )
 }
 
 /// d(u, v)/d(X) of a camera at a world point: 2 × 3.
@@ -185,8 +197,70 @@ impl Points<'_> {
     }
 }
 
+/// The nearest model contour pixel to each matte contour pixel: an exact distance transform
+/// over the bounding box of both contours (every seed lies in it, so it is exact there).
+struct NearestContour {
+    window: render::Window,
+    stride: usize,
+    dist: Vec<f32>,
+    nearest: Vec<u32>,
+}
+
+impl NearestContour {
+    fn new(seeds: &[usize], queries: &[usize], stride: usize) -> NearestContour {
+        let mut window = render::Window {
+            x0: usize::MAX,
+            y0: usize::MAX,
+            x1: 0,
+            y1: 0,
+        };
+        for &i in seeds.iter().chain(queries) {
+            let (x, y) = (i % stride, i / stride);
+            window.x0 = window.x0.min(x);
+            window.y0 = window.y0.min(y);
+            window.x1 = window.x1.max(x + 1);
+            window.y1 = window.y1.max(y + 1);
+        }
+        if seeds.is_empty() || window.x0 >= window.x1 {
+            window = render::Window {
+                x0: 0,
+                y0: 0,
+                x1: 0,
+                y1: 0,
+            };
+        }
+        let (w, h) = (window.width(), window.y1 - window.y0);
+        let mut seed = vec![false; w * h];
+        for &i in seeds {
+            seed[(i / stride - window.y0) * w + (i % stride - window.x0)] = true;
+        }
+        let (dist, nearest) = feature_transform(&seed, w, h);
+        NearestContour {
+            window,
+            stride,
+            dist,
+            nearest,
+        }
+    }
+
+    /// The image index of the seed nearest to query pixel `i`, if within `max` pixels.
+    fn get(&self, i: usize, max: f64) -> Option<usize> {
+        let w = &self.window;
+        let (x, y) = (i % self.stride, i / self.stride);
+        if x < w.x0 || x >= w.x1 || y < w.y0 || y >= w.y1 {
+            return None;
+        }
+        let l = (y - w.y0) * w.width() + (x - w.x0);
+        if self.dist[l] as f64 > max || self.nearest[l] == u32::MAX {
+            return None;
+        }
+        let n = self.nearest[l] as usize;
+        Some((n / w.width() + w.y0) * self.stride + n % w.width() + w.x0)
+    }
+}
+
 fn bary_at(vis: &Visibility, i: usize) -> [f64; 3] {
-    let [b1, b2] = vis.bary[i].map(|b| b as f64);
+    let [b1, b2] = vis.bary(i).map(|b| b as f64);
     [1.0 - b1 - b2, b1, b2]
 }
 
@@ -225,7 +299,7 @@ fn linearise(
         };
     // Model contour → matte edge: r = SDF_matte(π(P)).
     for &i in view.contour.iter().step_by(s.stride) {
-        let (p, cols) = pts.surface(view.vis.triangle[i], bary_at(&view.vis, i));
+        let (p, cols) = pts.surface(view.vis.triangle(i), bary_at(&view.vis, i));
         let uv = cam.project([p.x, p.y, p.z]);
         let (d, grad) = target.matte.sdf_at(uv[0], uv[1]);
         if d.abs() > s.max_distance {
@@ -237,18 +311,12 @@ fn linearise(
         ne.sil_n += 1;
     }
     // Matte contour → nearest model contour point: r = π(P) − pixel, both coordinates.
-    let mw = view.vis.width;
-    let mut seeds = vec![false; view.vis.triangle.len()];
-    for &i in &view.contour {
-        seeds[i] = true;
-    }
-    let (dist, nearest) = feature_transform(&seeds, mw, view.vis.height);
+    let nearest = NearestContour::new(&view.contour, target.contour, w);
     for &i in target.contour.iter().step_by(s.stride) {
-        if (dist[i] as f64) > s.max_distance || nearest[i] == u32::MAX {
+        let Some(j) = nearest.get(i, s.max_distance) else {
             continue;
-        }
-        let j = nearest[i] as usize;
-        let (p, cols) = pts.surface(view.vis.triangle[j], bary_at(&view.vis, j));
+        };
+        let (p, cols) = pts.surface(view.vis.triangle(j), bary_at(&view.vis, j));
         let uv = cam.project([p.x, p.y, p.z]);
         let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
         for axis in 0..2 {

@@ -9,7 +9,6 @@ use super::fit::ModelView;
 use super::mask::Mask;
 use crate::model::skeleton::joint;
 use crate::model::{BodyModel, Pose};
-use crate::render::NO_TRIANGLE;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -58,14 +57,18 @@ pub const CHAINS: [Chain; 5] = [
     },
 ];
 
-/// Silhouette XOR between a model view and a matte.
-pub fn xor(view: &ModelView, matte: &Mask) -> usize {
-    view.vis
-        .triangle
-        .iter()
-        .zip(&matte.inside)
-        .filter(|(t, m)| (**t != NO_TRIANGLE) != **m)
-        .count()
+/// Silhouette XOR between the model's covered pixels (image indices) and a matte.
+pub fn xor(covered: impl Iterator<Item = usize>, matte: &Mask) -> usize {
+    // Model pixels outside the matte, plus matte pixels the model misses.
+    let (mut model_only, mut both) = (0, 0);
+    for i in covered {
+        if matte.inside[i] {
+            both += 1;
+        } else {
+            model_only += 1;
+        }
+    }
+    model_only + matte.area() - both
 }
 
 /// Mean |signed distance to the matte| of the model contour pixels that belong to each chain.
@@ -73,7 +76,7 @@ pub fn chain_errors(model: &BodyModel, view: &ModelView, matte: &Mask) -> [f64; 
     let mut sum = [0.0; 5];
     let mut n = [0usize; 5];
     for &i in &view.contour {
-        let t = model.triangles[view.vis.triangle[i] as usize];
+        let t = model.triangles[view.vis.triangle(i) as usize];
         let j = model.skin.dominant_joint(t[0] as usize);
         if let Some(c) = CHAINS.iter().position(|c| c.joints.contains(&j)) {
             sum[c] += matte.sdf[i].abs() as f64;

@@ -3,7 +3,7 @@
 //! direction chosen among candidates by silhouette XOR (ties go to facing the camera, since an
 //! orthographic silhouette cannot tell a body from its depth mirror).
 
-use super::fit::model_view;
+use super::fit::coverage;
 use super::global::xor;
 use super::mask::Mask;
 use crate::camera::Camera;
@@ -68,7 +68,9 @@ pub fn initialise(
         p.0[0] = (centroid[0] - principal[0]) / scale - cx;
         p.0[1] = (principal[1] - centroid[1]) / scale - cy;
         p.0[4] = yaw;
-        let x = xor(&model_view(model, rest, &p, &cam), matte) as f64;
+        let mut posed = Vec::new();
+        model.pose_rest(&p, rest, &mut posed);
+        let x = xor(coverage(model, &posed, &cam).covered(), matte) as f64;
         scored.push((x - facing_bonus(&p, matte), p));
     }
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));

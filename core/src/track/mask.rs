@@ -114,6 +114,7 @@ pub struct Mask {
     /// Signed distance to the edge: negative inside, positive outside, 0 on the boundary
     /// between pixel centres.
     pub sdf: Vec<f32>,
+    area: usize,
 }
 
 impl Mask {
@@ -136,6 +137,7 @@ impl Mask {
         Mask {
             width,
             height,
+            area: inside.iter().filter(|b| **b).count(),
             inside,
             sdf,
         }
@@ -150,8 +152,9 @@ impl Mask {
         Mask::from_inside(width, height, vec![true; width * height])
     }
 
+    /// Inside pixels.
     pub fn area(&self) -> usize {
-        self.inside.iter().filter(|b| **b).count()
+        self.area
     }
 
     /// Distance inside the matte (negative outside).

@@ -10,6 +10,7 @@ pub mod init;
 pub mod kinematics;
 pub mod klt;
 pub mod mask;
+pub mod silhouette;
 pub mod smooth;
 
 use crate::camera::Camera;
@@ -111,6 +112,7 @@ struct Clip<'a> {
     /// Pins per frame, as surface points.
     pins: Vec<Vec<SurfaceObs>>,
     features: Vec<klt::FrameFeatures>,
+    splits: Vec<silhouette::ChainSplit>,
     cam: Camera,
     opts: &'a TrackOptions,
 }
@@ -136,9 +138,9 @@ impl Clip<'_> {
                     return None;
                 }
                 let i = y * w + x;
-                let tri = prev.vis.triangle[i];
+                let tri = prev.vis.triangle(i);
                 (tri != NO_TRIANGLE).then(|| {
-                    let [b1, b2] = prev.vis.bary[i].map(|b| b as f64);
+                    let [b1, b2] = prev.vis.bary(i).map(|b| b as f64);
                     SurfaceObs {
                         triangle: tri,
                         bary: [1.0 - b1 - b2, b1, b2],
@@ -151,16 +153,24 @@ impl Clip<'_> {
 
     /// Global score of a pose: silhouette XOR (pixels) plus the robust feature residuals
     /// (pixels², each capped at 25) plus the pins' residuals (pixels², ×[`PIN_SCORE`]).
+    /// `fixed`: a chain search's fixed part, used when the pose moves only that chain.
     fn global_score(
         &self,
         rest: &crate::model::RestShape,
         pose: &Pose,
         t: usize,
         obs: &[SurfaceObs],
+        fixed: Option<&silhouette::FixedPart>,
     ) -> f64 {
-        let view = fit::model_view(self.model, rest, pose, &self.cam);
         let mut posed = Vec::new();
         self.model.pose_rest(pose, rest, &mut posed);
+        let xor = match fixed {
+            Some(f) if f.applies(pose) => f.xor(&posed, &self.cam, &self.mattes[t]),
+            _ => {
+                let silhouette = fit::coverage(self.model, &posed, &self.cam);
+                global::xor(silhouette.covered(), &self.mattes[t])
+            }
+        };
         let features: f64 = obs
             .iter()
             .map(|o| {
@@ -175,7 +185,7 @@ impl Clip<'_> {
                 (uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)
             })
             .sum();
-        global::xor(&view, &self.mattes[t]) as f64 + features + PIN_SCORE * pins
+        xor as f64 + features + PIN_SCORE * pins
     }
 
     /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
@@ -211,7 +221,7 @@ impl Clip<'_> {
         let t1 = Instant::now();
         let errors = global::chain_errors(self.model, &r.view, &self.mattes[t]);
         let rest = self.model.rest_shape(shape);
-        let score = |p: &Pose| self.global_score(&rest, p, t, &obs);
+        let score = |p: &Pose| self.global_score(&rest, p, t, &obs, None);
         // Limbs do not swap between frames: a swap must win clearly.
         let margin = self.opts.swap_margin * self.mattes[t].area() as f64;
         let mut pose = r.pose;
@@ -221,6 +231,16 @@ impl Clip<'_> {
             // Limbs that stay wrong get a particle search; a limb pair is always tested for
             // a crossing-over swap (alike in silhouette, told apart by the features).
             let (p, x) = if *e > self.opts.chain_threshold {
+                let mut posed = Vec::new();
+                self.model.pose_rest(&pose, &rest, &mut posed);
+                let fixed = silhouette::FixedPart::new(
+                    &self.splits[c],
+                    &pose,
+                    &posed,
+                    &self.cam,
+                    &self.mattes[t],
+                );
+                let score = |p: &Pose| self.global_score(&rest, p, t, &obs, Some(&fixed));
                 global::search_chain(&pose, c, self.opts.particles, t as u64, margin, &score)
             } else {
                 match global::swapped(&pose, c) {
@@ -326,18 +346,27 @@ impl Clip<'_> {
                 m,
                 shape.iter().map(|l| l * s.w_shape_prior * s.w_shape_prior),
             );
-            for &k in keys {
-                let target = FrameTarget {
-                    matte: &self.mattes[k],
-                    contour: &self.contours[k],
-                    features: &[],
-                    pins: &self.pins[k],
-                    previous: None,
-                };
-                poses[k] =
-                    fit::fit(self.model, &shape, &poses[k], &self.cam, &target, s, false).pose;
-                let (hk, gk, _) =
-                    fit::shape_normal(self.model, &shape, &poses[k], &self.cam, &target, s);
+            // Keyframes are independent given the shape: fitted in parallel, summed in order.
+            use rayon::prelude::*;
+            let fitted: Vec<_> = keys
+                .par_iter()
+                .map(|&k| {
+                    let target = FrameTarget {
+                        matte: &self.mattes[k],
+                        contour: &self.contours[k],
+                        features: &[],
+                        pins: &self.pins[k],
+                        previous: None,
+                    };
+                    let pose =
+                        fit::fit(self.model, &shape, &poses[k], &self.cam, &target, s, false).pose;
+                    let (hk, gk, _) =
+                        fit::shape_normal(self.model, &shape, &pose, &self.cam, &target, s);
+                    (pose, hk, gk)
+                })
+                .collect();
+            for (&k, (pose, hk, gk)) in keys.iter().zip(fitted) {
+                poses[k] = pose;
                 h += hk;
                 g += gk;
             }
@@ -464,6 +493,7 @@ pub fn track(
             .map(|m| init::matte_extent(m).map_or([0.0; 2], |e| e.1))
             .collect(),
         features,
+        splits: silhouette::splits(model),
         pins: pins_by_frame(model, &opts.pins, first_frame, n)?,
         cam,
         opts,
@@ -475,8 +505,9 @@ pub fn track(
         .take(INIT_CANDIDATES)
         .map(|c| {
             let f = clip.fit_frame(0, &mean_shape, c, None, &mut timings);
+            let covered = f.view.vis.covered().map(|(i, _)| i);
             let score =
-                global::xor(&f.view, &mattes[0]) as f64 - init::facing_bonus(&f.pose, &mattes[0]);
+                global::xor(covered, &mattes[0]) as f64 - init::facing_bonus(&f.pose, &mattes[0]);
             (score, f.pose)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))

@@ -1,0 +1,221 @@
+//! Silhouette XOR for the particle search, split by sub-chain. A particle moves only its
+//! chain's DOFs, so the triangles whose vertices no moved joint influences keep their pixels:
+//! they are rasterised once per search, and each particle rasterises only the moving part.
+//! The XOR is exactly that of the whole model (coverage is a union over triangles).
+
+use super::global::CHAINS;
+use super::mask::Mask;
+use crate::camera::Camera;
+use crate::model::skeleton::{DofKind, DOFS, JOINT_COUNT, PARENTS};
+use crate::model::{BodyModel, Pose, POSE_DOFS};
+use crate::render::{self, Coverage};
+
+/// A subset of the mesh, with its own vertex numbering.
+struct Part {
+    vertices: Vec<u32>,
+    triangles: Vec<[u32; 3]>,
+}
+
+impl Part {
+    fn new(model: &BodyModel, keep: impl Fn(&[u32; 3]) -> bool) -> Part {
+        let mut index = vec![u32::MAX; model.vertex_count];
+        let mut vertices = Vec::new();
+        let mut triangles = Vec::new();
+        for t in model.triangles.iter().filter(|t| keep(t)) {
+            triangles.push(t.map(|v| {
+                let slot = &mut index[v as usize];
+                if *slot == u32::MAX {
+                    *slot = vertices.len() as u32;
+                    vertices.push(v);
+                }
+                *slot
+            }));
+        }
+        Part {
+            vertices,
+            triangles,
+        }
+    }
+
+    fn coverage(&self, posed: &[[f32; 3]], cam: &Camera) -> Coverage {
+        let [w, h] = cam.image_size();
+        let uvz: Vec<[f64; 3]> = self
+            .vertices
+            .iter()
+            .map(|&v| {
+                let p = posed[v as usize];
+                cam.project([p[0] as f64, p[1] as f64, p[2] as f64])
+            })
+            .collect();
+        render::coverage(
+            &uvz,
+            &self.triangles,
+            w as usize,
+            h as usize,
+            render::min_depth(cam),
+        )
+    }
+}
+
+/// What one chain's DOFs move and what they leave fixed.
+pub struct ChainSplit {
+    dofs: [bool; POSE_DOFS],
+    moving: Part,
+    fixed: Part,
+}
+
+/// The split of every chain of [`CHAINS`] (once per model).
+pub fn splits(model: &BodyModel) -> Vec<ChainSplit> {
+    CHAINS
+        .iter()
+        .map(|c| {
+            let mut dofs = [false; POSE_DOFS];
+            let mut moved = [false; JOINT_COUNT];
+            for name in c.dofs {
+                let d = Pose::dof(name).expect("known DOF");
+                dofs[d] = true;
+                match DOFS[d].kind {
+                    DofKind::RootTranslation(_) | DofKind::RootRotation(_) => {
+                        moved = [true; JOINT_COUNT]
+                    }
+                    DofKind::Ball { joint, .. } | DofKind::Hinge { joint } => moved[joint] = true,
+                }
+            }
+            // Descendants follow (parents come before children).
+            for j in 0..JOINT_COUNT {
+                if PARENTS[j].is_some_and(|p| moved[p]) {
+                    moved[j] = true;
+                }
+            }
+            // Conservative: any listed influence counts, whatever its weight.
+            let moves = |t: &[u32; 3]| {
+                t.iter().any(|&v| {
+                    model.skin.joints[v as usize]
+                        .iter()
+                        .any(|&j| moved[j as usize])
+                })
+            };
+            ChainSplit {
+                dofs,
+                moving: Part::new(model, moves),
+                fixed: Part::new(model, |t| !moves(t)),
+            }
+        })
+        .collect()
+}
+
+/// The fixed part of one search: the base pose, the pixels its fixed triangles cover, and
+/// how many of them lie in the matte.
+pub struct FixedPart<'a> {
+    split: &'a ChainSplit,
+    base: Pose,
+    covered: Vec<bool>,
+    count: usize,
+    in_matte: usize,
+}
+
+impl<'a> FixedPart<'a> {
+    pub fn new(
+        split: &'a ChainSplit,
+        base: &Pose,
+        posed: &[[f32; 3]],
+        cam: &Camera,
+        matte: &Mask,
+    ) -> Self {
+        let cov = split.fixed.coverage(posed, cam);
+        let mut covered = vec![false; matte.inside.len()];
+        let (mut count, mut in_matte) = (0, 0);
+        for i in cov.covered() {
+            covered[i] = true;
+            count += 1;
+            in_matte += matte.inside[i] as usize;
+        }
+        FixedPart {
+            split,
+            base: *base,
+            covered,
+            count,
+            in_matte,
+        }
+    }
+
+    /// Whether `pose` differs from the base only in the chain's DOFs.
+    pub fn applies(&self, pose: &Pose) -> bool {
+        (0..POSE_DOFS).all(|d| self.split.dofs[d] || pose.0[d] == self.base.0[d])
+    }
+
+    /// Silhouette XOR of the whole model at `pose` (which [`FixedPart::applies`] to), given its
+    /// posed vertices.
+    pub fn xor(&self, posed: &[[f32; 3]], cam: &Camera, matte: &Mask) -> usize {
+        let (mut count, mut in_matte) = (self.count, self.in_matte);
+        for i in self.split.moving.coverage(posed, cam).covered() {
+            if !self.covered[i] {
+                count += 1;
+                in_matte += matte.inside[i] as usize;
+            }
+        }
+        // Model pixels outside the matte, plus matte pixels the model misses.
+        (count - in_matte) + (matte.area() - in_matte)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{Scene, SynthOptions};
+
+    fn model() -> BodyModel {
+        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../resources/body-model.brm");
+        BodyModel::load(std::path::Path::new(p)).expect("committed model")
+    }
+
+    #[test]
+    fn limbs_move_a_small_part_and_the_split_xor_is_exact() {
+        let model = model();
+        let splits = splits(&model);
+        let n = model.triangles.len();
+        for s in &splits {
+            assert_eq!(s.moving.triangles.len() + s.fixed.triangles.len(), n);
+        }
+        let torso = CHAINS.iter().position(|c| c.name == "torso").unwrap();
+        assert_eq!(splits[torso].moving.triangles.len(), n);
+        for c in 0..4 {
+            assert!(
+                splits[c].moving.triangles.len() < n / 4,
+                "{}",
+                CHAINS[c].name
+            );
+        }
+        // Against the whole model's XOR, at poses that move one limb.
+        let opts = SynthOptions {
+            frames: 1,
+            width: 320,
+            height: 240,
+            ..Default::default()
+        };
+        let scene = Scene::new(&model, &opts).unwrap();
+        let cam = &scene.cameras[0];
+        let rest = model.rest_shape(&scene.shape);
+        let base = scene.pose(0);
+        let mut posed = Vec::new();
+        model.pose_rest(&base, &rest, &mut posed);
+        let matte = Mask::from_alpha(320, 240, &scene.render(0, 0).mask);
+        for (c, split) in splits.iter().enumerate() {
+            let fixed = FixedPart::new(split, &base, &posed, cam, &matte);
+            for k in 0..3 {
+                let mut p = base;
+                let d = Pose::dof(CHAINS[c].dofs[k % CHAINS[c].dofs.len()]).unwrap();
+                p.0[d] += 0.3 * (k as f64 - 1.0);
+                assert!(fixed.applies(&p));
+                let mut moved = Vec::new();
+                model.pose_rest(&p, &rest, &mut moved);
+                let whole = super::super::fit::coverage(&model, &moved, cam);
+                let want = super::super::global::xor(whole.covered(), &matte);
+                assert_eq!(fixed.xor(&moved, cam, &matte), want, "{}", CHAINS[c].name);
+            }
+            let mut other = base;
+            other.0[0] += 0.01;
+            assert!(!fixed.applies(&other));
+        }
+    }
+}
