@@ -73,22 +73,32 @@ impl Visibility {
 
     /// Covered pixels with an uncovered 4-neighbour or on the image border, in image order.
     pub fn contour(&self) -> Vec<usize> {
-        let (w, h) = (self.width, self.height);
-        let inside = |i: usize| self.triangle(i) != NO_TRIANGLE;
-        self.covered()
-            .map(|(i, _)| i)
-            .filter(|&i| {
-                let (x, y) = (i % w, i / w);
-                x == 0
-                    || y == 0
-                    || x == w - 1
-                    || y == h - 1
-                    || !inside(i - 1)
-                    || !inside(i + 1)
-                    || !inside(i - w)
-                    || !inside(i + w)
-            })
-            .collect()
+        let w = &self.window;
+        let ww = w.width();
+        let on = |x: usize, y: usize| self.triangle[(y - w.y0) * ww + (x - w.x0)] != NO_TRIANGLE;
+        let mut out = Vec::new();
+        for y in w.y0..w.y1 {
+            for x in w.x0..w.x1 {
+                if !on(x, y) {
+                    continue;
+                }
+                // Neighbours outside the window are uncovered.
+                let edge = x == 0 || y == 0 || x + 1 == self.width || y + 1 == self.height;
+                let open = edge
+                    || x == w.x0
+                    || x + 1 == w.x1
+                    || y == w.y0
+                    || y + 1 == w.y1
+                    || !on(x - 1, y)
+                    || !on(x + 1, y)
+                    || !on(x, y - 1)
+                    || !on(x, y + 1);
+                if open {
+                    out.push(y * self.width + x);
+                }
+            }
+        }
+        out
     }
 
     /// 0 / 255 per image pixel.
@@ -120,23 +130,30 @@ pub fn rasterize(
         bary: vec![[0.0; 2]; n],
         depth: vec![f64::INFINITY; n],
     };
-    scan(
-        uvz,
-        &corners,
-        triangles,
-        [width, height],
-        window,
-        |ti, i, e, area, z| {
-            let (w0, w1, w2) = (e[0] / area, e[1] / area, e[2] / area);
-            let z = w0 * z[0] + w1 * z[1] + w2 * z[2];
-            if z < vis.depth[i] {
-                vis.depth[i] = z;
-                vis.triangle[i] = ti as u32;
-                vis.bary[i] = [w1 as f32, w2 as f32];
-            }
-        },
-    );
+    scan(uvz, &corners, triangles, [width, height], &mut vis);
     vis
+}
+
+impl Target for Visibility {
+    fn window(&self) -> Window {
+        self.window
+    }
+
+    #[inline(always)]
+    fn settled(&self, _: usize) -> bool {
+        false
+    }
+
+    #[inline(always)]
+    fn draw(&mut self, ti: usize, i: usize, e: [f64; 3], area: f64, z: [f64; 3]) {
+        let (w0, w1, w2) = (e[0] / area, e[1] / area, e[2] / area);
+        let z = w0 * z[0] + w1 * z[1] + w2 * z[2];
+        if z < self.depth[i] {
+            self.depth[i] = z;
+            self.triangle[i] = ti as u32;
+            self.bary[i] = [w1 as f32, w2 as f32];
+        }
+    }
 }
 
 /// Which pixels of an image the drawn triangles cover: the pixel set of [`rasterize`],
@@ -166,20 +183,40 @@ pub fn coverage(
     min_depth: f64,
 ) -> Coverage {
     let (corners, window) = corners(uvz, width, height, min_depth);
-    let mut inside = vec![false; window.width() * (window.y1 - window.y0)];
-    scan(
-        uvz,
-        &corners,
-        triangles,
-        [width, height],
-        window,
-        |_, i, _, _, _| inside[i] = true,
-    );
-    Coverage {
+    let mut cov = Coverage {
         width,
         window,
-        inside,
+        inside: vec![false; window.width() * (window.y1 - window.y0)],
+    };
+    scan(uvz, &corners, triangles, [width, height], &mut cov);
+    cov
+}
+
+impl Target for Coverage {
+    fn window(&self) -> Window {
+        self.window
     }
+
+    /// A covered pixel stays covered: later triangles need not test it.
+    #[inline(always)]
+    fn settled(&self, i: usize) -> bool {
+        self.inside[i]
+    }
+
+    #[inline(always)]
+    fn draw(&mut self, _: usize, i: usize, _: [f64; 3], _: f64, _: [f64; 3]) {
+        self.inside[i] = true;
+    }
+}
+
+/// What a scan draws into: buffers over a window, indexed row by row within it; triangles are
+/// clipped to it.
+trait Target {
+    fn window(&self) -> Window;
+    /// Whether pixel i is final, whatever covers it later.
+    fn settled(&self, i: usize) -> bool;
+    /// Triangle `ti` covers pixel i: its edge values, signed area and vertex depths.
+    fn draw(&mut self, ti: usize, i: usize, e: [f64; 3], area: f64, z: [f64; 3]);
 }
 
 /// A projected vertex as the scan sees it: whether triangles through it are drawn, and the
@@ -232,18 +269,17 @@ fn corners(uvz: &[[f64; 3]], width: usize, height: usize, min_depth: f64) -> (Ve
     (corners, Window { x0, y0, x1, y1 })
 }
 
-/// Calls `pixel(triangle, window index, edge values, signed area, vertex depths)` for every
-/// pixel centre inside or on the edge of each drawable triangle, in triangle order. `window`
-/// holds every drawable triangle ([`corners`]).
+/// Draws every pixel centre inside or on the edge of each drawable triangle into `target`,
+/// in triangle order, skipping pixels it has settled.
 #[inline(always)]
 fn scan(
     uvz: &[[f64; 3]],
     corners: &[Corner],
     triangles: &[[u32; 3]],
     [width, height]: [usize; 2],
-    window: Window,
-    mut pixel: impl FnMut(usize, usize, [f64; 3], f64, [f64; 3]),
+    target: &mut impl Target,
 ) {
+    let window = target.window();
     let edge = |a: [f64; 3], b: [f64; 3], x: f64, y: f64| {
         (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0])
     };
@@ -258,11 +294,15 @@ fn scan(
             .max(cb.last[0])
             .max(cc.last[0])
             .min(width as i64 - 1);
-        let y0 = ca.first[1].min(cb.first[1]).min(cc.first[1]).max(0);
+        let y0 = ca.first[1]
+            .min(cb.first[1])
+            .min(cc.first[1])
+            .max(window.y0 as i64);
         let y1 = ca.last[1]
             .max(cb.last[1])
             .max(cc.last[1])
-            .min(height as i64 - 1);
+            .min(height as i64 - 1)
+            .min(window.y1 as i64 - 1);
         if x0 > x1 || y0 > y1 {
             continue;
         }
@@ -278,18 +318,16 @@ fn scan(
             let py = y as f64 + 0.5;
             let row = (y - window.y0) * window.width();
             for x in x0 as usize..=x1 as usize {
+                let i = row + x - window.x0;
+                if target.settled(i) {
+                    continue;
+                }
                 let px = x as f64 + 0.5;
                 let (e0, e1, e2) = (edge(b, c, px, py), edge(c, a, px, py), edge(a, b, px, py));
                 if e0 * sign < 0.0 || e1 * sign < 0.0 || e2 * sign < 0.0 {
                     continue;
                 }
-                pixel(
-                    ti,
-                    row + x - window.x0,
-                    [e0, e1, e2],
-                    area,
-                    [a[2], b[2], c[2]],
-                );
+                target.draw(ti, i, [e0, e1, e2], area, [a[2], b[2], c[2]]);
             }
         }
     }
