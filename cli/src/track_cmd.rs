@@ -1,8 +1,10 @@
 //! `bodyreshape track` and `bodyreshape eval track`.
 
-use bodyreshape_core::eval::{evaluate, jitter};
+use bodyreshape_core::camera::Camera;
+use bodyreshape_core::eval::{accuracy_3d, evaluate, jitter};
 use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
-use bodyreshape_core::track::{image::Gray, mask::Mask, track, TrackOptions};
+use bodyreshape_core::track::{image::Gray, mask::Mask, track, track_views};
+use bodyreshape_core::track::{CalibratedView, TrackOptions};
 use bodyreshape_core::trackfile::Track;
 use clap::{Args, Subcommand};
 use std::io::Write;
@@ -10,12 +12,19 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args)]
 pub struct TrackArgs {
-    /// Folder of frames (PNG, sorted by name).
+    /// Folder of frames (PNG, sorted by name); once per view, in the camera file's order.
+    #[arg(long, required = true)]
+    frames: Vec<PathBuf>,
+    /// Folder of mattes with the same file names (alpha or grey: ≥ 50 % is the person); once
+    /// per view, in the order of --frames.
+    #[arg(long, required = true)]
+    masks: Vec<PathBuf>,
+    /// Calibrated multi-view tracking: a camera file, `{"views": [camera, …]}` with one
+    /// camera per --frames folder, each `{"kind": "perspective", "k": K, "r": R, "t": t,
+    /// "image_size": [w, h]}` in the OpenCV convention (X_cam = R·X + t, pixels = K·X_cam, world
+    /// y up, metres). Without it, one monocular view with an estimated camera.
     #[arg(long)]
-    frames: PathBuf,
-    /// Folder of mattes with the same file names (alpha or grey: ≥ 50 % is the person).
-    #[arg(long)]
-    masks: PathBuf,
+    views: Option<PathBuf>,
     /// Keyframes the shape is solved on.
     #[arg(long, default_value_t = 20)]
     keyframes: usize,
@@ -30,7 +39,8 @@ pub struct TrackArgs {
     smooth: f64,
     /// User pins, a JSON array of `{"frame": N, "view": 0, "vertex": V, "image": [x, y]}`:
     /// model vertex V projects to pixel position (x, y) (origin top-left, pixel centres at
-    /// +0.5) at frame N. They are fitted with high weight and kept in the track file.
+    /// +0.5) at frame N of view 0, 1, … They are fitted with high weight and kept in the
+    /// track file.
     #[arg(long)]
     pins: Option<PathBuf>,
     /// Body model file (default: the embedded model).
@@ -39,6 +49,23 @@ pub struct TrackArgs {
     /// Output track file.
     #[arg(short = 'o', long = "out")]
     out: PathBuf,
+}
+
+/// The cameras of a `--views` file.
+pub fn read_cameras(path: &Path) -> Result<Vec<Camera>, String> {
+    #[derive(serde::Deserialize)]
+    struct CameraFile {
+        views: Vec<Camera>,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let f: CameraFile = serde_json::from_str(&text)
+        .map_err(|e| format!("{}: not a camera file: {e}", path.display()))?;
+    for (i, c) in f.views.iter().enumerate() {
+        if let Some(why) = c.problem() {
+            return Err(format!("{}: camera {i}: {why}", path.display()));
+        }
+    }
+    Ok(f.views)
 }
 
 /// The pins of a `--pins` file.
@@ -58,9 +85,13 @@ pub enum EvalCommand {
         /// against the true silhouette and the jitter of the error.
         #[arg(long)]
         truth: Option<PathBuf>,
-        /// Folder of mattes named like the frames (0001.png for frame 1).
+        /// Folder of mattes named like the frames (0001.png for frame 1), of the view measured.
         #[arg(long)]
         masks: PathBuf,
+        /// The view measured in 2D (1 = the first camera); 3D joint error and body height,
+        /// for calibrated views, use all.
+        #[arg(long, default_value_t = 1)]
+        view: usize,
         /// Body model file (default: the embedded model).
         #[arg(long)]
         model: Option<PathBuf>,
@@ -130,7 +161,33 @@ pub fn load_clip(frames: &Path, masks: &Path) -> Result<(Vec<Gray>, Vec<Mask>), 
 
 pub fn run_track(a: TrackArgs) -> Result<(), String> {
     let model = crate::model_cmd::load(a.model.as_ref())?;
-    let (grays, mattes) = load_clip(&a.frames, &a.masks)?;
+    if a.frames.len() != a.masks.len() {
+        return Err(format!(
+            "{} --frames folders but {} --masks folders: give one of each per view",
+            a.frames.len(),
+            a.masks.len()
+        ));
+    }
+    let cams = a.views.as_deref().map(read_cameras).transpose()?;
+    match &cams {
+        Some(c) if c.len() != a.frames.len() => {
+            return Err(format!(
+                "the camera file has {} views, but {} --frames folders are given",
+                c.len(),
+                a.frames.len()
+            ))
+        }
+        None if a.frames.len() > 1 => {
+            return Err("several views need a camera file (--views cams.json)".into())
+        }
+        _ => {}
+    }
+    let clips = a
+        .frames
+        .iter()
+        .zip(&a.masks)
+        .map(|(f, m)| load_clip(f, m))
+        .collect::<Result<Vec<_>, _>>()?;
     let opts = TrackOptions {
         keyframes: a.keyframes,
         pins: a
@@ -150,16 +207,31 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         let _ = std::io::stderr().flush();
         true
     };
-    let (t, timings) = track(
-        &model,
-        &grays,
-        &mattes,
-        a.first_frame,
-        a.fps,
-        &opts,
-        &progress,
-    )
+    let (t, timings) = match cams {
+        None => track(
+            &model,
+            &clips[0].0,
+            &clips[0].1,
+            a.first_frame,
+            a.fps,
+            &opts,
+            &progress,
+        ),
+        Some(cams) => {
+            let views: Vec<CalibratedView> = cams
+                .into_iter()
+                .zip(&clips)
+                .map(|(camera, (frames, mattes))| CalibratedView {
+                    camera,
+                    frames,
+                    mattes,
+                })
+                .collect();
+            track_views(&model, &views, a.first_frame, a.fps, &opts, &progress)
+        }
+    }
     .map_err(|e| e.to_string())?;
+    let n = clips[0].0.len();
     let mut t = t;
     smooth_track(&mut t, a.smooth);
     t.write(&a.out).map_err(|e| e.to_string())?;
@@ -167,9 +239,10 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         "{}",
         serde_json::json!({
             "out": a.out,
-            "frames": grays.len(),
+            "frames": n,
+            "views": clips.len(),
             "seconds": t0.elapsed().as_secs_f64(),
-            "seconds_per_frame": t0.elapsed().as_secs_f64() / grays.len() as f64,
+            "seconds_per_frame": t0.elapsed().as_secs_f64() / n as f64,
             "stages": timings,
         })
     );
@@ -181,6 +254,7 @@ pub fn run_eval(c: EvalCommand) -> Result<(), String> {
         track,
         truth,
         masks,
+        view,
         model,
         json: _,
     } = c;
@@ -194,7 +268,13 @@ pub fn run_eval(c: EvalCommand) -> Result<(), String> {
             .ok()
             .map(|m| m.2)
     };
-    let ev = evaluate(&model, &t, truth.as_ref(), &matte, 0);
+    if view == 0 || view > t.views.len() {
+        return Err(format!(
+            "--view {view}: the track has views 1 to {}",
+            t.views.len()
+        ));
+    }
+    let ev = evaluate(&model, &t, truth.as_ref(), &matte, view - 1);
     if ev.frames.is_empty() {
         return Err(format!(
             "no matte in {} matches a tracked frame (expected 0001.png …)",
@@ -202,7 +282,11 @@ pub fn run_eval(c: EvalCommand) -> Result<(), String> {
         ));
     }
     let mut out = serde_json::to_value(&ev).expect("json");
-    out["jitter"] = serde_json::to_value(jitter(&model, &t, truth.as_ref(), 0)).expect("json");
+    out["jitter"] =
+        serde_json::to_value(jitter(&model, &t, truth.as_ref(), view - 1)).expect("json");
+    if let Some(a) = truth.as_ref().and_then(|tt| accuracy_3d(&model, &t, tt)) {
+        out["accuracy_3d"] = serde_json::to_value(a).expect("json");
+    }
     println!("{}", serde_json::to_string_pretty(&out).expect("json"));
     Ok(())
 }

@@ -194,3 +194,114 @@ fn bench_track_reports_seconds_per_frame_per_stage() {
     assert!(stages["local"].as_f64().unwrap() > 0.0);
     assert!(v["seconds_per_frame"].as_f64().unwrap() > 0.0);
 }
+
+/// `bodyreshape track --views` on four calibrated views: the 3D joints and the body height
+/// come out near the truth (a regression guard on a 6-frame 320×180 clip: 2.8 cm and 0.2 cm
+/// when written; issue 6's figures are measured on 48-frame 640×360 clips), and mismatched
+/// inputs are named.
+#[test]
+fn tracks_four_calibrated_views_in_3d() {
+    let dir = tmp("views");
+    let d = dir.to_str().unwrap();
+    let out = run(&[
+        "synth",
+        "--views",
+        "4",
+        "--frames",
+        "6",
+        "--size",
+        "320x180",
+        "--seed",
+        "1",
+        "--mask-noise",
+        "1",
+        "-o",
+        d,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let cams = format!("{d}/cameras.json");
+    let mut args: Vec<String> = ["track", "--views", &cams, "--keyframes", "3"]
+        .map(String::from)
+        .to_vec();
+    for v in 1..=4 {
+        args.extend([
+            "--frames".into(),
+            format!("{d}/frames/view{v}"),
+            "--masks".into(),
+            format!("{d}/masks/view{v}"),
+        ]);
+    }
+    let fit = format!("{d}/fit.track");
+    let with = |extra: &[&str]| {
+        let a: Vec<&str> = args
+            .iter()
+            .map(String::as_str)
+            .chain(extra.iter().copied())
+            .collect();
+        run(&a)
+    };
+    let out = with(&["-o", &fit]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["views"], 4);
+    let track = bodyreshape_core::trackfile::Track::read(fit.as_ref(), None).unwrap();
+    assert_eq!(track.views.len(), 4);
+    let out = run(&[
+        "eval",
+        "track",
+        "--track",
+        &fit,
+        "--truth",
+        &format!("{d}/truth.track"),
+        "--masks",
+        &format!("{d}/masks/view3"),
+        "--view",
+        "3",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ev: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let a = &ev["accuracy_3d"];
+    let (joints, height) = (
+        a["joint_mean_cm"].as_f64().unwrap(),
+        a["height_error_cm"].as_f64().unwrap(),
+    );
+    println!("3D joint error {joints:.2} cm, height error {height:.2} cm");
+    assert!(joints < 4.0, "mean 3D joint error {joints} cm");
+    assert!(height < 2.0, "height error {height} cm");
+    assert!(ev["mean_iou_truth"].as_f64().unwrap() > 0.8, "{ev}");
+    // Inputs that do not match are named.
+    let (f1, m1) = (format!("{d}/frames/view1"), format!("{d}/masks/view1"));
+    let out = run(&[
+        "track", "--views", &cams, "--frames", &f1, "--masks", &m1, "-o", &fit,
+    ]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("the camera file has 4 views"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let pins = format!("{d}/pins.json");
+    std::fs::write(
+        &pins,
+        r#"[{"frame": 2, "view": 4, "vertex": 0, "image": [10, 10]}]"#,
+    )
+    .unwrap();
+    let out = with(&["--pins", &pins, "-o", &fit]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("pin 0: view 4 (the clip has views 0 to 3)"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,5 +1,6 @@
 //! Tracking accuracy against ground truth and mattes: 2D joint error (pixels and % of body
-//! height), silhouette IoU per frame, and fit error.
+//! height), silhouette IoU per frame, and fit error; for calibrated views, 3D joint error and
+//! body height.
 
 use crate::camera::Camera;
 use crate::model::{BodyModel, JOINT_COUNT};
@@ -49,15 +50,9 @@ fn project_joints(cam: &Camera, joints: &[[f64; 3]; JOINT_COUNT]) -> Vec<[f64; 2
 
 /// Height of the truth body in pixels: rest height seen at the pelvis's depth.
 fn height_px(model: &BodyModel, truth: &Track, cam: &Camera, pelvis: [f64; 3]) -> f64 {
-    let rest = model.rest_shape(&truth.shape);
-    let (lo, hi) = rest
-        .vertices
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(l, h), v| {
-            (l.min(v[1] as f64), h.max(v[1] as f64))
-        });
+    let tall = stature(model, &truth.shape);
     let a = cam.project(pelvis);
-    let b = cam.project([pelvis[0], pelvis[1] + (hi - lo), pelvis[2]]);
+    let b = cam.project([pelvis[0], pelvis[1] + tall, pelvis[2]]);
     (a[1] - b[1]).abs()
 }
 
@@ -147,6 +142,75 @@ pub fn evaluate(
         joint_max_px,
         frames,
     }
+}
+
+/// 3D accuracy of a metric track (calibrated views) against the truth: joint positions in
+/// world coordinates and the body's height (the rest mesh's vertical extent).
+#[derive(Clone, Debug, Serialize)]
+pub struct Accuracy3d {
+    pub frames: usize,
+    pub joint_mean_cm: f64,
+    pub joint_max_cm: f64,
+    /// The worst frame's mean joint error.
+    pub worst_frame_mean_cm: f64,
+    pub height_cm: f64,
+    pub height_truth_cm: f64,
+    /// |height − true height|.
+    pub height_error_cm: f64,
+}
+
+/// Rest height of a shape (metres).
+fn stature(model: &BodyModel, shape: &[f64]) -> f64 {
+    let rest = model.rest_shape(shape);
+    let (lo, hi) = rest
+        .vertices
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), v| {
+            (l.min(v[1] as f64), h.max(v[1] as f64))
+        });
+    hi - lo
+}
+
+/// [`Accuracy3d`] of a track whose cameras are all perspective (None otherwise, or when no
+/// frame has a truth).
+pub fn accuracy_3d(model: &BodyModel, track: &Track, truth: &Track) -> Option<Accuracy3d> {
+    let metric = |t: &Track| {
+        t.views
+            .iter()
+            .all(|c| matches!(c, Camera::Perspective { .. }))
+    };
+    if !metric(track) || !metric(truth) {
+        return None;
+    }
+    let (mut sum, mut n, mut max, mut worst) = (0.0, 0usize, 0.0f64, 0.0f64);
+    let mut frames = 0;
+    for f in &track.frames {
+        let Some(tf) = truth.frame(f.frame) else {
+            continue;
+        };
+        let a = model.pose(&f.pose, &track.shape).joints;
+        let b = model.pose(&tf.pose, &truth.shape).joints;
+        let e: Vec<f64> = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>().sqrt())
+            .collect();
+        sum += e.iter().sum::<f64>();
+        n += e.len();
+        max = e.iter().copied().fold(max, f64::max);
+        worst = worst.max(e.iter().sum::<f64>() / e.len() as f64);
+        frames += 1;
+    }
+    let (h, ht) = (stature(model, &track.shape), stature(model, &truth.shape));
+    (n > 0).then(|| Accuracy3d {
+        frames,
+        joint_mean_cm: 100.0 * sum / n as f64,
+        joint_max_cm: 100.0 * max,
+        worst_frame_mean_cm: 100.0 * worst,
+        height_cm: 100.0 * h,
+        height_truth_cm: 100.0 * ht,
+        height_error_cm: 100.0 * (h - ht).abs(),
+    })
 }
 
 /// Jitter of a track: the RMS second difference `p(t+1) − 2p(t) + p(t−1)` (pixels), over

@@ -98,3 +98,73 @@ fn prediction_continues_a_turn_and_damps_the_limbs() {
     assert!(step_ab.angle() > 0.1 && step_ab.angle() < 0.3);
     assert!(p.0[ry] < -2.9 && p.0[ry] > -3.0, "yaw {}", p.0[ry]);
 }
+
+#[test]
+fn calibrated_views_that_do_not_fit_are_named() {
+    use bodyreshape_core::synth::{Scene, SynthOptions};
+    use bodyreshape_core::track::{
+        image::Gray, mask::Mask, track_views, CalibratedView, TrackOptions,
+    };
+    let m = model();
+    let (w, h) = (96, 64);
+    let opts = SynthOptions {
+        views: 2,
+        frames: 2,
+        width: w,
+        height: h,
+        ..Default::default()
+    };
+    let scene = Scene::new(m, &opts).unwrap();
+    let clip = |v: usize| -> (Vec<Gray>, Vec<Mask>) {
+        (0..2)
+            .map(|i| {
+                let r = scene.render(i, v);
+                (
+                    Gray::from_rgb8(w, h, &r.rgb),
+                    Mask::from_alpha(w, h, &r.mask),
+                )
+            })
+            .unzip()
+    };
+    let (c0, c1) = (clip(0), clip(1));
+    let empty = vec![Mask::from_alpha(w, h, &vec![0; w * h]); 2];
+    let go = |cams: [&bodyreshape_core::camera::Camera; 2], second: (&[Gray], &[Mask])| {
+        let views = [
+            CalibratedView {
+                camera: cams[0].clone(),
+                frames: &c0.0,
+                mattes: &c0.1,
+            },
+            CalibratedView {
+                camera: cams[1].clone(),
+                frames: second.0,
+                mattes: second.1,
+            },
+        ];
+        track_views(m, &views, 1, 25.0, &TrackOptions::default(), &|_, _, _| {
+            true
+        })
+        .err()
+        .map(|e| e.to_string())
+    };
+    let cams = [&scene.cameras[0], &scene.cameras[1]];
+    assert_eq!(
+        go(cams, (&c1.0[..1], &c1.1[..1])).as_deref(),
+        Some("view 1: 1 frames, view 0 has 2")
+    );
+    assert_eq!(
+        go(cams, (&c1.0, &empty)).as_deref(),
+        Some("view 1: frame 0: the matte is empty (no person to track)")
+    );
+    let small = bodyreshape_core::camera::Camera::look_at(
+        [0.0, 1.0, 4.0],
+        [0.0; 3],
+        [0.0, 1.0, 0.0],
+        100.0,
+        [48, 32],
+    );
+    assert_eq!(
+        go([cams[0], &small], (&c1.0, &c1.1)).as_deref(),
+        Some("view 1: frames are 96×64, the camera expects 48×32")
+    );
+}

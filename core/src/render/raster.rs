@@ -239,7 +239,7 @@ fn corners(uvz: &[[f64; 3]], width: usize, height: usize, min_depth: f64) -> (Ve
     let corners = uvz
         .iter()
         .map(|p| {
-            let drawn = !(p[2] < min_depth) && p.iter().all(|v| v.is_finite());
+            let drawn = p.iter().all(|v| v.is_finite()) && p[2] >= min_depth;
             let mut c = Corner {
                 drawn,
                 first: [0; 2],

@@ -54,8 +54,9 @@ impl Default for FitSettings {
     }
 }
 
-/// What a frame's fit is judged against.
+/// What a frame's fit is judged against in one view.
 pub struct FrameTarget<'a> {
+    pub cam: &'a Camera,
     pub matte: &'a Mask,
     pub contour: &'a [usize],
     pub features: &'a [SurfaceObs],
@@ -264,19 +265,17 @@ fn bary_at(vis: &Visibility, i: usize) -> [f64; 3] {
     [1.0 - b1 - b2, b1, b2]
 }
 
-/// Linearised energy at a pose/shape: cost, normal equations and RMS silhouette error (px).
-#[allow(clippy::too_many_arguments)]
+/// Linearised energy at a pose/shape, summed over the views (Eq. 1): cost, normal equations
+/// and RMS silhouette error (px), with each view's model silhouette.
 fn linearise(
     model: &BodyModel,
     rest: &RestShape,
     shape: &[f64],
     pose: &Pose,
-    cam: &Camera,
-    target: &FrameTarget,
+    targets: &[FrameTarget],
     s: &FitSettings,
     with_shape: bool,
-) -> (Normal, ModelView) {
-    let view = model_view(model, rest, pose, cam);
+) -> (Normal, Vec<ModelView>) {
     let m = if with_shape { model.shape_count() } else { 0 };
     let np = POSE_DOFS + m;
     let mut ne = Normal::new(np);
@@ -287,6 +286,31 @@ fn linearise(
         with_shape,
         cache: HashMap::new(),
     };
+    let views = targets
+        .iter()
+        .map(|target| add_view(&mut ne, &mut pts, pose, target, s))
+        .collect();
+    add_priors(&mut ne, pose, shape, targets, s, with_shape);
+    // Mirror the upper triangle.
+    for a in 0..np {
+        for b in 0..a {
+            ne.h[(a, b)] = ne.h[(b, a)];
+        }
+    }
+    (ne, views)
+}
+
+/// One view's data terms: silhouette both ways, features and pins.
+fn add_view(
+    ne: &mut Normal,
+    pts: &mut Points,
+    pose: &Pose,
+    target: &FrameTarget,
+    s: &FitSettings,
+) -> ModelView {
+    let (model, cam) = (pts.model, target.cam);
+    let view = model_view(model, pts.rest, pose, cam);
+    let np = ne.g.len();
     let w = target.matte.width;
     let mut row = vec![0.0; np];
     let project_row =
@@ -349,12 +373,28 @@ fn linearise(
             ne.add(s.w_pin * (uv[axis] - f.target[axis]), &row);
         }
     }
-    // Priors: smoothness to the previous frame, shape Mahalanobis.
-    let scale = match cam {
+    view
+}
+
+/// Priors: smoothness to the previous frame, shape Mahalanobis.
+fn add_priors(
+    ne: &mut Normal,
+    pose: &Pose,
+    shape: &[f64],
+    targets: &[FrameTarget],
+    s: &FitSettings,
+    with_shape: bool,
+) {
+    let np = ne.g.len();
+    let m = np - POSE_DOFS;
+    let Some(first) = targets.first() else {
+        return;
+    };
+    let scale = match first.cam {
         Camera::ScaledOrthographic { scale, .. } => *scale,
         Camera::Perspective { k, .. } => k[0][0] / 4.0,
     };
-    if let Some(prev) = target.previous {
+    if let Some(prev) = first.previous {
         let data = (ne.sil_n.max(1) as f64).sqrt();
         for d in 0..POSE_DOFS {
             // Root translation in pixels, at a third of the angular weight.
@@ -373,37 +413,31 @@ fn linearise(
             ne.add(s.w_shape_prior * shape[k], &j);
         }
     }
-    // Mirror the upper triangle.
-    for a in 0..np {
-        for b in 0..a {
-            ne.h[(a, b)] = ne.h[(b, a)];
-        }
-    }
-    (ne, view)
 }
 
 pub struct FitResult {
     pub pose: Pose,
     pub shape: Vec<f64>,
-    /// RMS silhouette residual (pixels).
+    /// RMS silhouette residual (pixels) over all views.
     pub error: f64,
-    pub view: ModelView,
+    /// The model's silhouette in each view.
+    pub views: Vec<ModelView>,
 }
 
-/// Levenberg-Marquardt from `pose` (and `shape`, optimised only when `solve_shape`).
+/// Levenberg-Marquardt from `pose` (and `shape`, optimised only when `solve_shape`) against
+/// one target per view.
 pub fn fit(
     model: &BodyModel,
     shape: &[f64],
     pose: &Pose,
-    cam: &Camera,
-    target: &FrameTarget,
+    targets: &[FrameTarget],
     s: &FitSettings,
     solve_shape: bool,
 ) -> FitResult {
     let mut shape = shape.to_vec();
     let mut rest = model.rest_shape(&shape);
     let mut pose = pose.clamped();
-    let (mut ne, mut view) = linearise(model, &rest, &shape, &pose, cam, target, s, solve_shape);
+    let (mut ne, mut views) = linearise(model, &rest, &shape, &pose, targets, s, solve_shape);
     let mut mu = 1e-3;
     for _ in 0..s.iterations {
         let np = ne.g.len();
@@ -430,13 +464,12 @@ pub fn fit(
         } else {
             rest.clone()
         };
-        let (ne2, view2) = linearise(
+        let (ne2, views2) = linearise(
             model,
             &new_rest,
             &new_shape,
             &new_pose,
-            cam,
-            target,
+            targets,
             s,
             solve_shape,
         );
@@ -446,7 +479,7 @@ pub fn fit(
             shape = new_shape;
             rest = new_rest;
             ne = ne2;
-            view = view2;
+            views = views2;
             mu = (mu * 0.3).max(1e-7);
             if gain < 1e-4 {
                 break;
@@ -463,30 +496,51 @@ pub fn fit(
         pose,
         shape,
         error,
-        view,
+        views,
     }
 }
 
-/// The shape block of the normal equations at a fixed pose (no shape prior): for the joint
-/// shape solve over keyframes, which sums these and adds the prior once.
+/// A keyframe's share of the shape step (no shape prior): the shape block of the normal
+/// equations at the fixed pose or, with `eliminate_pose`, the Schur complement
+/// H_ss − H_sp H_pp⁻¹ H_ps and g_s − H_sp H_pp⁻¹ g_p of the joint pose-and-shape equations.
+/// Summed over keyframes the latter is the Gauss-Newton step of the joint problem for the
+/// shape (as in bundle adjustment), so a shape change that the pose would absorb (height
+/// against crouching) is not taken at face value.
 pub fn shape_normal(
     model: &BodyModel,
     shape: &[f64],
     pose: &Pose,
-    cam: &Camera,
-    target: &FrameTarget,
+    targets: &[FrameTarget],
     s: &FitSettings,
+    eliminate_pose: bool,
 ) -> (DMatrix<f64>, DVector<f64>, f64) {
     let rest = model.rest_shape(shape);
     let s = FitSettings {
         w_shape_prior: 0.0,
         ..s.clone()
     };
-    let (ne, _) = linearise(model, &rest, shape, pose, cam, target, &s, true);
+    let (ne, _) = linearise(model, &rest, shape, pose, targets, &s, true);
     let m = model.shape_count();
-    (
-        ne.h.view((POSE_DOFS, POSE_DOFS), (m, m)).into_owned(),
-        ne.g.rows(POSE_DOFS, m).into_owned(),
-        ne.cost,
-    )
+    let hss = ne.h.view((POSE_DOFS, POSE_DOFS), (m, m)).into_owned();
+    let gs = ne.g.rows(POSE_DOFS, m).into_owned();
+    if !eliminate_pose {
+        return (hss, gs, ne.cost);
+    }
+    let mut hpp = ne.h.view((0, 0), (POSE_DOFS, POSE_DOFS)).into_owned();
+    for d in 0..POSE_DOFS {
+        hpp[(d, d)] += 1e-3 * hpp[(d, d)] + 1e-6;
+    }
+    let hps = ne.h.view((0, POSE_DOFS), (POSE_DOFS, m)).into_owned();
+    let gp = ne.g.rows(0, POSE_DOFS).into_owned();
+    match hpp.cholesky() {
+        Some(c) => {
+            let (x, y) = (c.solve(&hps), c.solve(&gp));
+            (
+                &hss - hps.transpose() * x,
+                &gs - hps.transpose() * y,
+                ne.cost,
+            )
+        }
+        None => (hss, gs, ne.cost),
+    }
 }

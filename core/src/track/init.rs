@@ -1,13 +1,15 @@
 //! Automatic initialisation from the first matte: a scaled orthographic camera whose scale makes
 //! the mean body as tall as the matte, the root placed on the matte's centroid, and the facing
 //! direction chosen among candidates by silhouette XOR (ties go to facing the camera, since an
-//! orthographic silhouette cannot tell a body from its depth mirror).
+//! orthographic silhouette cannot tell a body from its depth mirror). Calibrated views place
+//! the root on the triangulated matte centroids instead.
 
 use super::fit::coverage;
 use super::global::xor;
 use super::mask::Mask;
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape};
+use nalgebra::{Matrix3, Vector3};
 
 /// Bounding rows and columns and the centroid of a matte (pixels), or None when it is empty.
 pub fn matte_extent(m: &Mask) -> Option<([f64; 4], [f64; 2])> {
@@ -75,4 +77,82 @@ pub fn initialise(
     }
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
     Some((cam, scored.into_iter().map(|s| s.1).collect()))
+}
+
+/// Camera centre and the unit world direction of the ray through pixel (u, v) of a
+/// perspective camera (None for an orthographic one).
+fn pixel_ray(cam: &Camera, uv: [f64; 2]) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let Camera::Perspective { k, r, t, .. } = cam else {
+        return None;
+    };
+    let rm = Matrix3::from_fn(|i, j| r[i][j]);
+    let centre = -(rm.transpose() * Vector3::from(*t));
+    let y = (uv[1] - k[1][2]) / k[1][1];
+    let x = (uv[0] - k[0][2] - k[0][1] * y) / k[0][0];
+    Some((
+        centre,
+        (rm.transpose() * Vector3::new(x, y, 1.0)).normalize(),
+    ))
+}
+
+/// The point nearest (least squares) to the rays through the mattes' centroids:
+/// Σ (I − d dᵀ)(X − c) = 0. With one view, or rays too close to parallel, the depth comes
+/// from the matte's height against the mean body's height `tall` (metres).
+fn triangulate(cams: &[&Camera], mattes: &[&Mask], tall: f64) -> Option<Vector3<f64>> {
+    let mut a = Matrix3::zeros();
+    let mut b = Vector3::zeros();
+    let mut rays = Vec::new();
+    for (cam, m) in cams.iter().zip(mattes) {
+        let (bb, centroid) = matte_extent(m)?;
+        let (c, d) = pixel_ray(cam, centroid)?;
+        let p = Matrix3::identity() - d * d.transpose();
+        a += p;
+        b += p * c;
+        rays.push((c, d, bb[3] - bb[1], cam));
+    }
+    if rays.len() > 1 && a.determinant().abs() > 1e-6 {
+        return a.try_inverse().map(|ai| ai * b);
+    }
+    let (c, d, rows, cam) = rays.first()?;
+    let Camera::Perspective { k, .. } = cam else {
+        return None;
+    };
+    Some(c + d * (k[1][1] * tall / rows.max(1.0)))
+}
+
+/// Candidate initial poses for calibrated views, best first: the root on the triangulated
+/// matte centroid, facing directions ranked by the silhouette XOR summed over the views.
+pub fn initialise_calibrated(
+    model: &BodyModel,
+    rest: &RestShape,
+    cams: &[&Camera],
+    mattes: &[&Mask],
+) -> Option<Vec<Pose>> {
+    let base = Pose::standing();
+    let posed = model.pose(&base, &[]);
+    let (lo, hi) = posed
+        .vertices
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), v| (l.min(v[1]), h.max(v[1])));
+    let centre = triangulate(cams, mattes, (hi - lo) as f64)?;
+    let n = posed.vertices.len() as f64;
+    let mean: [f64; 3] =
+        std::array::from_fn(|a| posed.vertices.iter().map(|v| v[a] as f64).sum::<f64>() / n);
+    let mut scored: Vec<(f64, Pose)> = (0..16)
+        .map(|k| {
+            let mut p = base;
+            (0..3).for_each(|a| p.0[a] = centre[a] - mean[a]);
+            p.0[4] = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 8.0;
+            let mut posed = Vec::new();
+            model.pose_rest(&p, rest, &mut posed);
+            let x: usize = cams
+                .iter()
+                .zip(mattes)
+                .map(|(cam, m)| xor(coverage(model, &posed, cam).covered(), m))
+                .sum();
+            (x as f64, p)
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Some(scored.into_iter().map(|s| s.1).collect())
 }

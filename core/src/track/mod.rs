@@ -34,8 +34,8 @@ pub struct TrackOptions {
     /// How much better (share of the matte area, in score units) a left/right swap must be.
     pub swap_margin: f64,
     pub solve_shape: bool,
-    /// The user's pins (a model vertex ↔ an image point at a frame; view 0); they are kept in
-    /// the track file.
+    /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
+    /// in the track file.
     pub pins: Vec<Pin>,
 }
 
@@ -68,6 +68,24 @@ pub enum TrackerError {
         index: usize,
         why: String,
     },
+    /// View `view` of a multi-view clip cannot be used.
+    BadView {
+        view: usize,
+        why: String,
+    },
+}
+
+impl TrackerError {
+    /// The error of a single-view check, as view `view` of a multi-view clip.
+    fn in_view(self, view: usize) -> TrackerError {
+        match self {
+            TrackerError::BadView { .. } | TrackerError::BadPin { .. } => self,
+            other => TrackerError::BadView {
+                view,
+                why: other.to_string(),
+            },
+        }
+    }
 }
 
 impl std::fmt::Display for TrackerError {
@@ -85,6 +103,7 @@ impl std::fmt::Display for TrackerError {
             }
             TrackerError::Aborted => write!(f, "tracking was aborted"),
             TrackerError::BadPin { index, why } => write!(f, "pin {index}: {why}"),
+            TrackerError::BadView { view, why } => write!(f, "view {view}: {why}"),
         }
     }
 }
@@ -103,8 +122,9 @@ pub struct Timings {
 /// Progress callback: (stage, done, total) → keep going?
 pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) -> bool + Sync);
 
-struct Clip<'a> {
-    model: &'a BodyModel,
+/// One view of a clip: its camera, its mattes and what the fit derives from them.
+struct View<'a> {
+    cam: Camera,
     mattes: &'a [Mask],
     contours: Vec<Vec<usize>>,
     /// Matte centroids (pixels).
@@ -112,18 +132,42 @@ struct Clip<'a> {
     /// Pins per frame, as surface points.
     pins: Vec<Vec<SurfaceObs>>,
     features: Vec<klt::FrameFeatures>,
+}
+
+struct Clip<'a> {
+    model: &'a BodyModel,
+    views: Vec<View<'a>>,
     splits: Vec<silhouette::ChainSplit>,
-    cam: Camera,
     opts: &'a TrackOptions,
 }
 
 struct FrameFit {
     pose: Pose,
     error: f64,
-    view: ModelView,
+    /// The model's silhouette in each view.
+    views: Vec<ModelView>,
 }
 
-impl Clip<'_> {
+impl<'a> View<'a> {
+    fn new(
+        cam: Camera,
+        frames: &[Gray],
+        mattes: &'a [Mask],
+        pins: Vec<Vec<SurfaceObs>>,
+    ) -> View<'a> {
+        View {
+            cam,
+            mattes,
+            contours: mattes.iter().map(|m| m.contour()).collect(),
+            centroids: mattes
+                .iter()
+                .map(|m| init::matte_extent(m).map_or([0.0; 2], |e| e.1))
+                .collect(),
+            pins,
+            features: klt::trajectories(frames, mattes),
+        }
+    }
+
     /// Surface points under the features of frame t−1 that were tracked into frame t.
     fn observations(&self, t: usize, prev: &ModelView) -> Vec<SurfaceObs> {
         let w = prev.vis.width;
@@ -151,100 +195,152 @@ impl Clip<'_> {
             .collect()
     }
 
-    /// Global score of a pose: silhouette XOR (pixels) plus the robust feature residuals
-    /// (pixels², each capped at 25) plus the pins' residuals (pixels², ×[`PIN_SCORE`]).
-    /// `fixed`: a chain search's fixed part, used when the pose moves only that chain.
-    fn global_score(
+    fn target<'b>(
+        &'b self,
+        t: usize,
+        features: &'b [SurfaceObs],
+        previous: Option<&'b Pose>,
+    ) -> FrameTarget<'b> {
+        FrameTarget {
+            cam: &self.cam,
+            matte: &self.mattes[t],
+            contour: &self.contours[t],
+            features,
+            pins: &self.pins[t],
+            previous,
+        }
+    }
+
+    /// This view's share of the global score: silhouette XOR (pixels) plus the robust feature
+    /// residuals (pixels², each capped at 25) plus the pins' residuals (pixels²,
+    /// ×[`PIN_SCORE`]). `fixed`: a chain search's fixed part, used when the pose moves only
+    /// that chain.
+    fn score(
         &self,
-        rest: &crate::model::RestShape,
+        model: &BodyModel,
+        posed: &[[f32; 3]],
         pose: &Pose,
         t: usize,
         obs: &[SurfaceObs],
         fixed: Option<&silhouette::FixedPart>,
     ) -> f64 {
-        let mut posed = Vec::new();
-        self.model.pose_rest(pose, rest, &mut posed);
         let xor = match fixed {
-            Some(f) if f.applies(pose) => f.xor(&posed, &self.cam, &self.mattes[t]),
+            Some(f) if f.applies(pose) => f.xor(posed, &self.cam, &self.mattes[t]),
             _ => {
-                let silhouette = fit::coverage(self.model, &posed, &self.cam);
+                let silhouette = fit::coverage(model, posed, &self.cam);
                 global::xor(silhouette.covered(), &self.mattes[t])
             }
         };
-        let features: f64 = obs
-            .iter()
-            .map(|o| {
-                let uv = self.cam.project(surface_point(self.model, &posed, o));
-                ((uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)).min(25.0)
-            })
-            .sum();
-        let pins: f64 = self.pins[t]
-            .iter()
-            .map(|o| {
-                let uv = self.cam.project(surface_point(self.model, &posed, o));
-                (uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)
-            })
-            .sum();
+        let residual = |o: &SurfaceObs| {
+            let uv = self.cam.project(surface_point(model, posed, o));
+            (uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)
+        };
+        let features: f64 = obs.iter().map(|o| residual(o).min(25.0)).sum();
+        let pins: f64 = self.pins[t].iter().map(residual).sum();
         xor as f64 + features + PIN_SCORE * pins
+    }
+}
+
+impl Clip<'_> {
+    fn frame_count(&self) -> usize {
+        self.views[0].mattes.len()
+    }
+
+    /// Global score of a pose: the sum of the views' scores ([`View::score`]).
+    fn global_score(
+        &self,
+        rest: &crate::model::RestShape,
+        pose: &Pose,
+        t: usize,
+        obs: &[Vec<SurfaceObs>],
+        fixed: Option<&[silhouette::FixedPart]>,
+    ) -> f64 {
+        let mut posed = Vec::new();
+        self.model.pose_rest(pose, rest, &mut posed);
+        self.views
+            .iter()
+            .enumerate()
+            .map(|(v, view)| {
+                let f = fixed.map(|f| &f[v]);
+                view.score(self.model, &posed, pose, t, &obs[v], f)
+            })
+            .sum()
     }
 
     /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
-    /// `prev`: the previous frame's model view, when there is one; `start` is then the pose
+    /// `prev`: the previous frame's model views, when there are some; `start` is then the pose
     /// predicted for this frame and anchors the smoothness prior.
     fn fit_frame(
         &self,
         t: usize,
         shape: &[f64],
         start: &Pose,
-        prev: Option<&ModelView>,
+        prev: Option<&[ModelView]>,
         timings: &mut Timings,
     ) -> FrameFit {
-        let obs = prev.map(|v| self.observations(t, v)).unwrap_or_default();
-        let target = FrameTarget {
-            matte: &self.mattes[t],
-            contour: &self.contours[t],
-            features: &obs,
-            pins: &self.pins[t],
-            previous: prev.map(|_| start),
-        };
+        let obs: Vec<Vec<SurfaceObs>> = self
+            .views
+            .iter()
+            .enumerate()
+            .map(|(v, view)| {
+                prev.map(|p| view.observations(t, &p[v]))
+                    .unwrap_or_default()
+            })
+            .collect();
+        let targets: Vec<FrameTarget> = self
+            .views
+            .iter()
+            .zip(&obs)
+            .map(|(view, o)| view.target(t, o, prev.map(|_| start)))
+            .collect();
         let t0 = Instant::now();
-        let mut r = fit::fit(
-            self.model,
-            shape,
-            start,
-            &self.cam,
-            &target,
-            &self.opts.fit,
-            false,
-        );
+        let mut r = fit::fit(self.model, shape, start, &targets, &self.opts.fit, false);
         timings.local += t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let errors = global::chain_errors(self.model, &r.view, &self.mattes[t]);
+        // Each chain's contour error, averaged over the views.
+        let mut errors = [0.0; global::CHAINS.len()];
+        for (view, mv) in self.views.iter().zip(&r.views) {
+            let e = global::chain_errors(self.model, mv, &view.mattes[t]);
+            errors.iter_mut().zip(e).for_each(|(a, b)| *a += b);
+        }
+        errors
+            .iter_mut()
+            .for_each(|e| *e /= self.views.len() as f64);
         let rest = self.model.rest_shape(shape);
         let score = |p: &Pose| self.global_score(&rest, p, t, &obs, None);
         // Limbs do not swap between frames: a swap must win clearly.
-        let margin = self.opts.swap_margin * self.mattes[t].area() as f64;
+        let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
+        let margin = self.opts.swap_margin * area as f64;
+        // A swap is told apart by the features, or by the silhouettes of several views (a
+        // leg crossing in front of the other looks the same as behind it only from one side).
+        let can_tell_swaps = self.views.len() > 1 || obs.iter().any(|o| !o.is_empty());
         let mut pose = r.pose;
         let mut best = score(&pose);
         let start_score = best;
         for (c, e) in errors.iter().enumerate() {
             // Limbs that stay wrong get a particle search; a limb pair is always tested for
-            // a crossing-over swap (alike in silhouette, told apart by the features).
+            // a crossing-over swap.
             let (p, x) = if *e > self.opts.chain_threshold {
                 let mut posed = Vec::new();
                 self.model.pose_rest(&pose, &rest, &mut posed);
-                let fixed = silhouette::FixedPart::new(
-                    &self.splits[c],
-                    &pose,
-                    &posed,
-                    &self.cam,
-                    &self.mattes[t],
-                );
+                let fixed: Vec<silhouette::FixedPart> = self
+                    .views
+                    .iter()
+                    .map(|v| {
+                        silhouette::FixedPart::new(
+                            &self.splits[c],
+                            &pose,
+                            &posed,
+                            &v.cam,
+                            &v.mattes[t],
+                        )
+                    })
+                    .collect();
                 let score = |p: &Pose| self.global_score(&rest, p, t, &obs, Some(&fixed));
                 global::search_chain(&pose, c, self.opts.particles, t as u64, margin, &score)
             } else {
                 match global::swapped(&pose, c) {
-                    Some(p) if !obs.is_empty() => {
+                    Some(p) if can_tell_swaps => {
                         let x = score(&p) + margin;
                         (p, x)
                     }
@@ -260,32 +356,48 @@ impl Clip<'_> {
         timings.global += t1.elapsed().as_secs_f64();
         if improved {
             let t2 = Instant::now();
-            r = fit::fit(
-                self.model,
-                shape,
-                &pose,
-                &self.cam,
-                &target,
-                &self.opts.fit,
-                false,
-            );
+            r = fit::fit(self.model, shape, &pose, &targets, &self.opts.fit, false);
             timings.local += t2.elapsed().as_secs_f64();
+        }
+        if prev.is_none() && self.views.len() > 1 {
+            // The first frame starts from a standing pose with the limbs together, and the
+            // local fit may cross a pair over (the left leg taking the right's place). Several
+            // views tell the crossing apart once the pair is refitted from its swap; a single
+            // view cannot without features, so monocular clips skip this.
+            let pairs = global::CHAINS
+                .iter()
+                .enumerate()
+                .filter(|(c, ch)| ch.mirror > Some(*c));
+            for (c, _) in pairs {
+                let Some(p) = global::swapped(&r.pose, c) else {
+                    continue;
+                };
+                let t3 = Instant::now();
+                let alt = fit::fit(self.model, shape, &p, &targets, &self.opts.fit, false);
+                timings.local += t3.elapsed().as_secs_f64();
+                if score(&alt.pose) < score(&r.pose) {
+                    r = alt;
+                }
+            }
         }
         FrameFit {
             pose: r.pose,
             error: r.error,
-            view: r.view,
+            views: r.views,
         }
     }
 
     /// The predicted pose with its image-plane root motion taken from the matte's centroid
     /// shift since the previous frame (robust to a panning camera and sudden moves, which a
-    /// constant-velocity guess is not); orthographic views only.
+    /// constant-velocity guess is not); monocular orthographic clips only.
     fn follow_matte(&self, t: usize, predicted: &Pose, previous: &Pose) -> Pose {
-        let Camera::ScaledOrthographic { scale, .. } = self.cam else {
+        let [view] = self.views.as_slice() else {
             return *predicted;
         };
-        let (a, b) = (self.centroids[t - 1], self.centroids[t]);
+        let Camera::ScaledOrthographic { scale, .. } = view.cam else {
+            return *predicted;
+        };
+        let (a, b) = (view.centroids[t - 1], view.centroids[t]);
         let mut p = *predicted;
         p.0[0] = previous.0[0] + (b[0] - a[0]) / scale;
         p.0[1] = previous.0[1] - (b[1] - a[1]) / scale;
@@ -301,7 +413,7 @@ impl Clip<'_> {
         stage: &str,
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
-        let n = self.mattes.len();
+        let n = self.frame_count();
         let mut out: Vec<FrameFit> = Vec::with_capacity(n);
         for t in 0..n {
             if !progress(stage, t, n) {
@@ -315,7 +427,7 @@ impl Clip<'_> {
                     self.follow_matte(t, &p, &out[t - 1].pose)
                 }
             };
-            let prev = out.last().map(|f| &f.view);
+            let prev = out.last().map(|f| f.views.as_slice());
             let f = self.fit_frame(t, shape, &start, prev, timings);
             out.push(f);
         }
@@ -324,7 +436,7 @@ impl Clip<'_> {
     }
 
     /// Shape and pose together on keyframes (block coordinate descent: poses, then a
-    /// Gauss-Newton step on the shape over all keyframes, with the Mahalanobis prior).
+    /// Gauss-Newton step on the shape over all keyframes and views, with the Mahalanobis prior).
     fn solve_shape(
         &self,
         poses: &mut [Pose],
@@ -335,8 +447,18 @@ impl Clip<'_> {
         let m = self.model.shape_count();
         let mut shape = vec![0.0; m];
         let s = &self.opts.fit;
-        for round in 0..3 {
-            if !progress("keyframes", round, 3) {
+        // Calibrated views measure the body in metres: the pose is eliminated from each shape
+        // step and the rounds run to convergence. A scaled orthographic camera's scale comes
+        // from the matte, so the size is not observed; there the shape takes three plain steps
+        // (eliminating the pose there let depth-ambiguous poses drive the shape: walk joint
+        // error 2.2 → 5.1 %).
+        let metric = self
+            .views
+            .iter()
+            .all(|v| matches!(v.cam, Camera::Perspective { .. }));
+        let rounds = if metric { SHAPE_ROUNDS } else { 3 };
+        for round in 0..rounds {
+            if !progress("keyframes", round, rounds) {
                 return Err(TrackerError::Aborted);
             }
             let t0 = Instant::now();
@@ -351,17 +473,11 @@ impl Clip<'_> {
             let fitted: Vec<_> = keys
                 .par_iter()
                 .map(|&k| {
-                    let target = FrameTarget {
-                        matte: &self.mattes[k],
-                        contour: &self.contours[k],
-                        features: &[],
-                        pins: &self.pins[k],
-                        previous: None,
-                    };
-                    let pose =
-                        fit::fit(self.model, &shape, &poses[k], &self.cam, &target, s, false).pose;
+                    let targets: Vec<FrameTarget> =
+                        self.views.iter().map(|v| v.target(k, &[], None)).collect();
+                    let pose = fit::fit(self.model, &shape, &poses[k], &targets, s, false).pose;
                     let (hk, gk, _) =
-                        fit::shape_normal(self.model, &shape, &pose, &self.cam, &target, s);
+                        fit::shape_normal(self.model, &shape, &pose, &targets, s, metric);
                     (pose, hk, gk)
                 })
                 .collect();
@@ -373,17 +489,42 @@ impl Clip<'_> {
             for d in 0..m {
                 h[(d, d)] *= 1.0 + 1e-3;
             }
-            if let Some(step) = h.cholesky().map(|c| c.solve(&(-g))) {
+            let step = h.cholesky().map(|c| c.solve(&(-g)));
+            if let Some(step) = &step {
                 for (l, d) in shape.iter_mut().zip(step.iter()) {
                     *l = (*l + d).clamp(-3.0, 3.0);
                 }
             }
             timings.keyframes += t0.elapsed().as_secs_f64();
+            if metric && step.is_none_or(|d| d.amax() < SHAPE_CONVERGED) {
+                break;
+            }
         }
-        progress("keyframes", 3, 3);
+        progress("keyframes", rounds, rounds);
         Ok(shape)
     }
+
+    /// Silhouette XOR summed over the views, less (monocular) the facing bonus: how the
+    /// initial candidates are ranked.
+    fn initial_score(&self, f: &FrameFit) -> f64 {
+        let xor: usize = self
+            .views
+            .iter()
+            .zip(&f.views)
+            .map(|(v, mv)| global::xor(mv.vis.covered().map(|(i, _)| i), &v.mattes[0]))
+            .sum();
+        let bonus = match self.views.as_slice() {
+            [v] => init::facing_bonus(&f.pose, &v.mattes[0]),
+            _ => 0.0,
+        };
+        xor as f64 - bonus
+    }
 }
+
+/// Most rounds of the keyframe shape solve with calibrated views, and the largest step
+/// (standard deviations) of any shape coefficient below which it has converged.
+const SHAPE_ROUNDS: usize = 6;
+const SHAPE_CONVERGED: f64 = 0.02;
 
 /// Weight of a pin's squared residual in the global score, against XOR pixels.
 const PIN_SCORE: f64 = 10.0;
@@ -399,25 +540,27 @@ fn surface_point(model: &BodyModel, posed: &[[f32; 3]], o: &SurfaceObs) -> [f64;
     p
 }
 
-/// The pins per frame index of a clip of `n` frames from `first_frame`, as surface points (a
-/// triangle holding the vertex, with that corner's weight 1).
+/// The pins per view and frame index of a clip of `n` frames from `first_frame`, as surface
+/// points (a triangle holding the vertex, with that corner's weight 1).
 fn pins_by_frame(
     model: &BodyModel,
     pins: &[Pin],
     first_frame: i64,
     n: usize,
-) -> Result<Vec<Vec<SurfaceObs>>, TrackerError> {
-    let mut out = vec![Vec::new(); n];
+    views: usize,
+) -> Result<Vec<Vec<Vec<SurfaceObs>>>, TrackerError> {
+    let mut out = vec![vec![Vec::new(); n]; views];
     for (index, p) in pins.iter().enumerate() {
         let bad = |why: String| TrackerError::BadPin { index, why };
         let t = p.frame - first_frame;
         if t < 0 || t >= n as i64 {
             return Err(bad(format!("frame {} is outside the clip", p.frame)));
         }
-        if p.view != 0 {
+        if p.view as usize >= views {
             return Err(bad(format!(
-                "view {} (monocular tracking has view 0)",
-                p.view
+                "view {} (the clip has views 0 to {})",
+                p.view,
+                views - 1
             )));
         }
         if !p.image.iter().all(|v| v.is_finite()) {
@@ -431,7 +574,7 @@ fn pins_by_frame(
             .ok_or_else(|| bad(format!("vertex {} is not on the model's surface", p.vertex)))?;
         let mut bary = [0.0; 3];
         bary[corner] = 1.0;
-        out[t as usize].push(SurfaceObs {
+        out[p.view as usize][t as usize].push(SurfaceObs {
             triangle: triangle as u32,
             bary,
             target: p.image,
@@ -451,7 +594,16 @@ pub fn keyframes(n: usize, count: usize) -> Vec<usize> {
     v
 }
 
+/// One calibrated view of a multi-view clip: frames, their mattes (the camera's image size)
+/// and the camera.
+pub struct CalibratedView<'a> {
+    pub camera: Camera,
+    pub frames: &'a [Gray],
+    pub mattes: &'a [Mask],
+}
+
 /// Track a monocular clip: frames and their mattes (same size), numbered from `first_frame`.
+/// The scaled orthographic camera is estimated from the first matte.
 pub fn track(
     model: &BodyModel,
     frames: &[Gray],
@@ -461,6 +613,79 @@ pub fn track(
     opts: &TrackOptions,
     progress: Progress,
 ) -> Result<(Track, Timings), TrackerError> {
+    check_view(frames, mattes)?;
+    let mean_rest = model.rest_shape(&[]);
+    let (cam, candidates) = init::initialise(model, &mean_rest, &mattes[0])
+        .ok_or(TrackerError::EmptyMatte { index: 0 })?;
+    let view = CalibratedView {
+        camera: cam,
+        frames,
+        mattes,
+    };
+    run(
+        model,
+        &[view],
+        candidates,
+        first_frame,
+        frame_rate,
+        opts,
+        progress,
+    )
+}
+
+/// Track a calibrated multi-view clip (C ≥ 1 frame-synchronised views, one pose per frame in
+/// world coordinates); frames are numbered from `first_frame`.
+pub fn track_views(
+    model: &BodyModel,
+    views: &[CalibratedView],
+    first_frame: i64,
+    frame_rate: f64,
+    opts: &TrackOptions,
+    progress: Progress,
+) -> Result<(Track, Timings), TrackerError> {
+    if views.is_empty() {
+        return Err(TrackerError::NoFrames);
+    }
+    for (v, view) in views.iter().enumerate() {
+        let bad = |why: String| TrackerError::BadView { view: v, why };
+        if let Some(why) = view.camera.problem() {
+            return Err(bad(why));
+        }
+        if view.frames.len() != views[0].frames.len() {
+            return Err(bad(format!(
+                "{} frames, view 0 has {}",
+                view.frames.len(),
+                views[0].frames.len()
+            )));
+        }
+        check_view(view.frames, view.mattes).map_err(|e| e.in_view(v))?;
+        let [w, h] = view.camera.image_size();
+        let f = &view.frames[0];
+        if [f.width, f.height] != [w as usize, h as usize] {
+            return Err(bad(format!(
+                "frames are {}×{}, the camera expects {w}×{h}",
+                f.width, f.height
+            )));
+        }
+    }
+    let mean_rest = model.rest_shape(&[]);
+    let cams: Vec<&Camera> = views.iter().map(|v| &v.camera).collect();
+    let first: Vec<&Mask> = views.iter().map(|v| &v.mattes[0]).collect();
+    let candidates = init::initialise_calibrated(model, &mean_rest, &cams, &first)
+        .ok_or(TrackerError::EmptyMatte { index: 0 })?;
+    run(
+        model,
+        views,
+        candidates,
+        first_frame,
+        frame_rate,
+        opts,
+        progress,
+    )
+}
+
+/// Why one view's frames and mattes cannot be tracked.
+fn check_view(frames: &[Gray], mattes: &[Mask]) -> Result<(), TrackerError> {
     let n = frames.len();
     if n == 0 || mattes.len() != n {
         return Err(TrackerError::NoFrames);
@@ -474,46 +699,50 @@ pub fn track(
             return Err(TrackerError::EmptyMatte { index: i });
         }
     }
+    Ok(())
+}
+
+/// The tracker proper, from candidate poses of the first frame (best first).
+fn run(
+    model: &BodyModel,
+    inputs: &[CalibratedView],
+    candidates: Vec<Pose>,
+    first_frame: i64,
+    frame_rate: f64,
+    opts: &TrackOptions,
+    progress: Progress,
+) -> Result<(Track, Timings), TrackerError> {
+    let n = inputs[0].frames.len();
     let mut timings = Timings::default();
     if !progress("features", 0, 1) {
         return Err(TrackerError::Aborted);
     }
+    let mut pins = pins_by_frame(model, &opts.pins, first_frame, n, inputs.len())?;
     let t0 = Instant::now();
-    let features = klt::trajectories(frames, mattes);
+    let views: Vec<View> = inputs
+        .iter()
+        .zip(pins.drain(..))
+        .map(|(v, p)| View::new(v.camera.clone(), v.frames, v.mattes, p))
+        .collect();
     timings.features = t0.elapsed().as_secs_f64();
-    let mean_rest = model.rest_shape(&[]);
-    let (cam, candidates) = init::initialise(model, &mean_rest, &mattes[0])
-        .ok_or(TrackerError::EmptyMatte { index: 0 })?;
     let clip = Clip {
         model,
-        mattes,
-        contours: mattes.iter().map(|m| m.contour()).collect(),
-        centroids: mattes
-            .iter()
-            .map(|m| init::matte_extent(m).map_or([0.0; 2], |e| e.1))
-            .collect(),
-        features,
+        views,
         splits: silhouette::splits(model),
-        pins: pins_by_frame(model, &opts.pins, first_frame, n)?,
-        cam,
         opts,
     };
     // The best few facing directions, each fitted locally and globally; the lowest XOR wins.
-    let mean_shape = vec![0.0; model.shape_count()];
+    let mean = vec![0.0; model.shape_count()];
     let pose0 = candidates
         .iter()
         .take(INIT_CANDIDATES)
         .map(|c| {
-            let f = clip.fit_frame(0, &mean_shape, c, None, &mut timings);
-            let covered = f.view.vis.covered().map(|(i, _)| i);
-            let score =
-                global::xor(covered, &mattes[0]) as f64 - init::facing_bonus(&f.pose, &mattes[0]);
-            (score, f.pose)
+            let f = clip.fit_frame(0, &mean, c, None, &mut timings);
+            (clip.initial_score(&f), f.pose)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|b| b.1)
         .ok_or(TrackerError::EmptyMatte { index: 0 })?;
-    let mean = vec![0.0; model.shape_count()];
     let first = clip.pass(&mean, &pose0, progress, "initial pass", &mut timings)?;
     let shape = if opts.solve_shape {
         let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
@@ -523,35 +752,30 @@ pub fn track(
         mean
     };
     let fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
-    let mut track = Track::new(
-        model.hash(),
-        vec![clip.cam.clone()],
-        shape.clone(),
-        frame_rate,
-    );
+    let cams = clip.views.iter().map(|v| v.cam.clone()).collect();
+    let mut track = Track::new(model.hash(), cams, shape, frame_rate);
     track.first_frame = first_frame;
     track.pins = opts.pins.clone();
     track.last_frame = first_frame + n as i64 - 1;
     track.frames = fits
         .iter()
         .enumerate()
-        .map(|(t, f)| {
-            let iou = render::iou(
-                &f.view.vis.mask(),
-                &mattes[t]
-                    .inside
-                    .iter()
-                    .map(|&b| b as u8)
-                    .collect::<Vec<_>>(),
-            );
-            FrameTrack {
-                frame: first_frame + t as i64,
-                pose: f.pose,
-                views: vec![ViewFit {
-                    fit_error: f.error,
-                    confident: f.error < 3.0 && iou > 0.85,
-                }],
-            }
+        .map(|(t, f)| FrameTrack {
+            frame: first_frame + t as i64,
+            pose: f.pose,
+            views: clip
+                .views
+                .iter()
+                .zip(&f.views)
+                .map(|(v, mv)| {
+                    let matte: Vec<u8> = v.mattes[t].inside.iter().map(|&b| b as u8).collect();
+                    let iou = render::iou(&mv.vis.mask(), &matte);
+                    ViewFit {
+                        fit_error: f.error,
+                        confident: f.error < 3.0 && iou > 0.85,
+                    }
+                })
+                .collect(),
         })
         .collect();
     Ok((track, timings))
