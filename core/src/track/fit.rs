@@ -138,6 +138,14 @@ impl Normal {
             sil_n: 0,
         }
     }
+    fn merge(&mut self, o: &Normal) {
+        self.h += &o.h;
+        self.g += &o.g;
+        self.cost += o.cost;
+        self.sil_sq += o.sil_sq;
+        self.sil_n += o.sil_n;
+    }
+
     fn add(&mut self, r: f64, j: &[f64]) {
         self.cost += r * r;
         for a in 0..j.len() {
@@ -276,20 +284,37 @@ fn linearise(
     s: &FitSettings,
     with_shape: bool,
 ) -> (Normal, Vec<ModelView>) {
+    use rayon::prelude::*;
     let m = if with_shape { model.shape_count() } else { 0 };
     let np = POSE_DOFS + m;
-    let mut ne = Normal::new(np);
-    let mut pts = Points {
-        model,
-        rest,
-        kin: Kinematics::new(model, rest, pose, with_shape),
-        with_shape,
-        cache: HashMap::new(),
+    // The views in parallel, each into its own sums, added up in view order.
+    let view_terms = |target: &FrameTarget| {
+        let mut ne = Normal::new(np);
+        let mut pts = Points {
+            model,
+            rest,
+            kin: Kinematics::new(model, rest, pose, with_shape),
+            with_shape,
+            cache: HashMap::new(),
+        };
+        let view = add_view(&mut ne, &mut pts, pose, target, s);
+        (ne, view)
     };
-    let views = targets
-        .iter()
-        .map(|target| add_view(&mut ne, &mut pts, pose, target, s))
-        .collect();
+    let (mut ne, mut views) = (Normal::new(np), Vec::with_capacity(targets.len()));
+    for (i, (n, v)) in targets
+        .par_iter()
+        .map(view_terms)
+        .collect::<Vec<_>>()
+        .into_iter()
+        .enumerate()
+    {
+        if i == 0 {
+            ne = n;
+        } else {
+            ne.merge(&n);
+        }
+        views.push(v);
+    }
     add_priors(&mut ne, pose, shape, targets, s, with_shape);
     // Mirror the upper triangle.
     for a in 0..np {

@@ -504,6 +504,35 @@ impl Clip<'_> {
         Ok(shape)
     }
 
+    /// Initial candidates refitted locally at the first frame, best first by
+    /// [`Clip::initial_score`]. A standing pose's XOR ranks a walking body's facing poorly: with
+    /// the best 4 unrefitted, a facing 60° off was kept on one clip in four (walk, seed 2:
+    /// 20.7 cm mean 3D joint error on its first 6 frames, 1.8 cm with all 16 tried).
+    fn refit_candidates(
+        &self,
+        shape: &[f64],
+        candidates: Vec<Pose>,
+        timings: &mut Timings,
+    ) -> Vec<Pose> {
+        let t0 = Instant::now();
+        let targets: Vec<FrameTarget> = self.views.iter().map(|v| v.target(0, &[], None)).collect();
+        let mut fitted: Vec<(f64, Pose)> = candidates
+            .iter()
+            .map(|c| {
+                let r = fit::fit(self.model, shape, c, &targets, &self.opts.fit, false);
+                let f = FrameFit {
+                    pose: r.pose,
+                    error: r.error,
+                    views: r.views,
+                };
+                (self.initial_score(&f), f.pose)
+            })
+            .collect();
+        timings.local += t0.elapsed().as_secs_f64();
+        fitted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        fitted.into_iter().map(|f| f.1).collect()
+    }
+
     /// Silhouette XOR summed over the views, less (monocular) the facing bonus: how the
     /// initial candidates are ranked.
     fn initial_score(&self, f: &FrameFit) -> f64 {
@@ -732,7 +761,13 @@ fn run(
         opts,
     };
     // The best few facing directions, each fitted locally and globally; the lowest XOR wins.
+    // Calibrated views first refit every candidate locally and keep the best few of those.
     let mean = vec![0.0; model.shape_count()];
+    let candidates = if inputs.len() > 1 {
+        clip.refit_candidates(&mean, candidates, &mut timings)
+    } else {
+        candidates
+    };
     let pose0 = candidates
         .iter()
         .take(INIT_CANDIDATES)
