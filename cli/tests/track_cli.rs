@@ -35,6 +35,17 @@ fn eval_clip(d: &str, track: &str) -> std::process::Output {
     ])
 }
 
+/// `bodyreshape synth` of a 320×180 clip with 1 px matte noise into `d`, with `extra` options.
+fn synth(d: &str, extra: &[&str]) {
+    let base = ["synth", "--size", "320x180", "--mask-noise", "1", "-o", d];
+    let out = run(&[&base[..], extra].concat());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("br-track-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -45,26 +56,7 @@ fn tmp(name: &str) -> PathBuf {
 fn tracks_a_synthetic_walk_and_evaluates_it() {
     let dir = tmp("walk");
     let d = dir.to_str().unwrap();
-    let out = run(&[
-        "synth",
-        "--motion",
-        "walk",
-        "--frames",
-        "8",
-        "--size",
-        "320x180",
-        "--seed",
-        "6",
-        "--mask-noise",
-        "1",
-        "-o",
-        d,
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    synth(d, &["--motion", "walk", "--frames", "8", "--seed", "6"]);
     let fit = format!("{d}/fit.track");
     let out = track_clip(d, &["-o", &fit]);
     assert!(
@@ -203,26 +195,7 @@ fn bench_track_reports_seconds_per_frame_per_stage() {
 fn tracks_four_calibrated_views_in_3d() {
     let dir = tmp("views");
     let d = dir.to_str().unwrap();
-    let out = run(&[
-        "synth",
-        "--views",
-        "4",
-        "--frames",
-        "6",
-        "--size",
-        "320x180",
-        "--seed",
-        "1",
-        "--mask-noise",
-        "1",
-        "-o",
-        d,
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    synth(d, &["--views", "4", "--frames", "6", "--seed", "1"]);
     let cams = format!("{d}/cameras.json");
     let mut args: Vec<String> = ["track", "--views", &cams, "--keyframes", "3"]
         .map(String::from)

@@ -38,6 +38,17 @@ pub fn facing_bonus(pose: &Pose, matte: &Mask) -> f64 {
     0.02 * matte.area() as f64 * pose.0[4].cos().max(0.0)
 }
 
+/// The standing pose, the mean body in it, and that body's height (metres).
+fn standing(model: &BodyModel) -> (Pose, crate::model::Posed, f64) {
+    let base = Pose::standing();
+    let posed = model.pose(&base, &[]);
+    let (lo, hi) = posed
+        .vertices
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), v| (l.min(v[1]), h.max(v[1])));
+    (base, posed, (hi - lo) as f64)
+}
+
 /// Camera and candidate initial poses for a matte, best first.
 pub fn initialise(
     model: &BodyModel,
@@ -45,13 +56,8 @@ pub fn initialise(
     matte: &Mask,
 ) -> Option<(Camera, Vec<Pose>)> {
     let (bb, centroid) = matte_extent(matte)?;
-    let base = Pose::standing();
-    let posed = model.pose(&base, &[]);
-    let (lo, hi) = posed
-        .vertices
-        .iter()
-        .fold((f32::MAX, f32::MIN), |(l, h), v| (l.min(v[1]), h.max(v[1])));
-    let scale = (bb[3] - bb[1]) / (hi - lo) as f64;
+    let (base, posed, tall) = standing(model);
+    let scale = (bb[3] - bb[1]) / tall;
     let size = [matte.width as u32, matte.height as u32];
     let principal = [matte.width as f64 / 2.0, matte.height as f64 / 2.0];
     let cam = Camera::ScaledOrthographic {
@@ -128,13 +134,8 @@ pub fn initialise_calibrated(
     cams: &[&Camera],
     mattes: &[&Mask],
 ) -> Option<Vec<Pose>> {
-    let base = Pose::standing();
-    let posed = model.pose(&base, &[]);
-    let (lo, hi) = posed
-        .vertices
-        .iter()
-        .fold((f32::MAX, f32::MIN), |(l, h), v| (l.min(v[1]), h.max(v[1])));
-    let centre = triangulate(cams, mattes, (hi - lo) as f64)?;
+    let (base, posed, tall) = standing(model);
+    let centre = triangulate(cams, mattes, tall)?;
     let n = posed.vertices.len() as f64;
     let mean: [f64; 3] =
         std::array::from_fn(|a| posed.vertices.iter().map(|v| v[a] as f64).sum::<f64>() / n);
