@@ -204,6 +204,19 @@ impl BodyModel {
         })
     }
 
+    /// [`BodyModel::pose_rest`] for the listed vertices only, in place: the others keep
+    /// what `out` holds.
+    pub fn pose_rest_some(
+        &self,
+        pose: &Pose,
+        rest: &RestShape,
+        which: &[u32],
+        out: &mut [[f32; 3]],
+    ) {
+        let g = skeleton::joint_transforms(&rest.joints, pose);
+        self.skin.apply_some(&g, &rest.vertices, which, out);
+    }
+
     /// pose(Φ, Λ): posed vertices and joints.
     pub fn pose(&self, pose: &Pose, shape: &[f64]) -> Posed {
         let rest = self.rest_shape(shape);

@@ -314,6 +314,24 @@ pub struct Skin {
     pub weights: Vec<[f32; 4]>,
 }
 
+/// Each joint transform as a row-major 3 × 4 matrix in f32, the form the skin blends.
+fn blend_matrices(g: &[Isometry3<f64>; JOINT_COUNT]) -> Vec<[f32; 12]> {
+    g.iter()
+        .map(|g| {
+            let r = g.rotation.to_rotation_matrix();
+            let (r, t) = (r.matrix(), g.translation.vector);
+            let mut a = [0f32; 12];
+            for i in 0..3 {
+                for k in 0..3 {
+                    a[i * 4 + k] = r[(i, k)] as f32;
+                }
+                a[i * 4 + 3] = t[i] as f32;
+            }
+            a
+        })
+        .collect()
+}
+
 impl Skin {
     /// Linear-blend skinning: v' = Σ_k w_k G_{j_k} v.
     pub fn apply(
@@ -322,40 +340,40 @@ impl Skin {
         rest: &[[f32; 3]],
         out: &mut Vec<[f32; 3]>,
     ) {
-        let m: Vec<[f32; 12]> = g
-            .iter()
-            .map(|g| {
-                let r = g.rotation.to_rotation_matrix();
-                let (r, t) = (r.matrix(), g.translation.vector);
-                let mut a = [0f32; 12];
-                for i in 0..3 {
-                    for k in 0..3 {
-                        a[i * 4 + k] = r[(i, k)] as f32;
-                    }
-                    a[i * 4 + 3] = t[i] as f32;
-                }
-                a
-            })
-            .collect();
+        let m = blend_matrices(g);
         out.clear();
-        out.extend(
-            rest.iter()
-                .zip(self.joints.iter().zip(self.weights.iter()))
-                .map(|(v, (js, ws))| {
-                    let mut b = [0f32; 12];
-                    for (&j, &w) in js.iter().zip(ws.iter()) {
-                        let mj = &m[j as usize];
-                        for (bi, mi) in b.iter_mut().zip(mj.iter()) {
-                            *bi += w * mi;
-                        }
-                    }
-                    [
-                        b[0] * v[0] + b[1] * v[1] + b[2] * v[2] + b[3],
-                        b[4] * v[0] + b[5] * v[1] + b[6] * v[2] + b[7],
-                        b[8] * v[0] + b[9] * v[1] + b[10] * v[2] + b[11],
-                    ]
-                }),
-        );
+        out.extend((0..rest.len()).map(|i| self.vertex(&m, i, rest[i])));
+    }
+
+    /// [`Skin::apply`] for the listed vertices only, written in place (the same arithmetic, so
+    /// the same bits).
+    pub fn apply_some(
+        &self,
+        g: &[Isometry3<f64>; JOINT_COUNT],
+        rest: &[[f32; 3]],
+        which: &[u32],
+        out: &mut [[f32; 3]],
+    ) {
+        let m = blend_matrices(g);
+        for &i in which {
+            out[i as usize] = self.vertex(&m, i as usize, rest[i as usize]);
+        }
+    }
+
+    #[inline]
+    fn vertex(&self, m: &[[f32; 12]], i: usize, v: [f32; 3]) -> [f32; 3] {
+        let mut b = [0f32; 12];
+        for (&j, &w) in self.joints[i].iter().zip(self.weights[i].iter()) {
+            let mj = &m[j as usize];
+            for (bi, mi) in b.iter_mut().zip(mj.iter()) {
+                *bi += w * mi;
+            }
+        }
+        [
+            b[0] * v[0] + b[1] * v[1] + b[2] * v[2] + b[3],
+            b[4] * v[0] + b[5] * v[1] + b[6] * v[2] + b[7],
+            b[8] * v[0] + b[9] * v[1] + b[10] * v[2] + b[11],
+        ]
     }
 
     /// Merge per-bone weights onto joints, drop stray influences below [`MIN_WEIGHT`], keep the

@@ -255,8 +255,14 @@ impl Clip<'_> {
         obs: &[Vec<SurfaceObs>],
         fixed: Option<&[silhouette::FixedPart]>,
     ) -> f64 {
-        let mut posed = Vec::new();
-        self.model.pose_rest(pose, rest, &mut posed);
+        let posed = match fixed.and_then(|f| f.first()) {
+            Some(f) if f.applies(pose) => f.pose(self.model, rest, pose),
+            _ => {
+                let mut posed = Vec::new();
+                self.model.pose_rest(pose, rest, &mut posed);
+                posed
+            }
+        };
         self.views
             .iter()
             .enumerate()

@@ -7,7 +7,7 @@ use super::global::CHAINS;
 use super::mask::Mask;
 use crate::camera::Camera;
 use crate::model::skeleton::{DofKind, DOFS, JOINT_COUNT, PARENTS};
-use crate::model::{BodyModel, Pose, POSE_DOFS};
+use crate::model::{BodyModel, Pose, RestShape, POSE_DOFS};
 use crate::render::{self, Coverage};
 
 /// A subset of the mesh, with its own vertex numbering.
@@ -60,6 +60,8 @@ impl Part {
 /// What one chain's DOFs move and what they leave fixed.
 pub struct ChainSplit {
     dofs: [bool; POSE_DOFS],
+    /// Vertices a moved joint influences; every other vertex keeps its posed position.
+    moved_vertices: Vec<u32>,
     moving: Part,
     fixed: Part,
 }
@@ -88,6 +90,11 @@ pub fn splits(model: &BodyModel) -> Vec<ChainSplit> {
                 }
             }
             // Conservative: any listed influence counts, whatever its weight.
+            let moved_vertex = |v: u32| {
+                model.skin.joints[v as usize]
+                    .iter()
+                    .any(|&j| moved[j as usize])
+            };
             let moves = |t: &[u32; 3]| {
                 t.iter().any(|&v| {
                     model.skin.joints[v as usize]
@@ -97,6 +104,9 @@ pub fn splits(model: &BodyModel) -> Vec<ChainSplit> {
             };
             ChainSplit {
                 dofs,
+                moved_vertices: (0..model.vertex_count as u32)
+                    .filter(|&v| moved_vertex(v))
+                    .collect(),
                 moving: Part::new(model, moves),
                 fixed: Part::new(model, |t| !moves(t)),
             }
@@ -104,11 +114,12 @@ pub fn splits(model: &BodyModel) -> Vec<ChainSplit> {
         .collect()
 }
 
-/// The fixed part of one search: the base pose, the pixels its fixed triangles cover, and
-/// how many of them lie in the matte.
+/// The fixed part of one search: the base pose and its posed vertices, the pixels its fixed
+/// triangles cover, and how many of them lie in the matte.
 pub struct FixedPart<'a> {
     split: &'a ChainSplit,
     base: Pose,
+    base_posed: Vec<[f32; 3]>,
     covered: Vec<bool>,
     count: usize,
     in_matte: usize,
@@ -133,6 +144,7 @@ impl<'a> FixedPart<'a> {
         FixedPart {
             split,
             base: *base,
+            base_posed: posed.to_vec(),
             covered,
             count,
             in_matte,
@@ -142,6 +154,14 @@ impl<'a> FixedPart<'a> {
     /// Whether `pose` differs from the base only in the chain's DOFs.
     pub fn applies(&self, pose: &Pose) -> bool {
         (0..POSE_DOFS).all(|d| self.split.dofs[d] || pose.0[d] == self.base.0[d])
+    }
+
+    /// The posed vertices at `pose` (which [`FixedPart::applies`] to): the base's, with the
+    /// moved vertices posed again (bit-identical to posing them all).
+    pub fn pose(&self, model: &BodyModel, rest: &RestShape, pose: &Pose) -> Vec<[f32; 3]> {
+        let mut posed = self.base_posed.clone();
+        model.pose_rest_some(pose, rest, &self.split.moved_vertices, &mut posed);
+        posed
     }
 
     /// Silhouette XOR of the whole model at `pose` (which [`FixedPart::applies`] to), given its
@@ -209,6 +229,7 @@ mod tests {
                 assert!(fixed.applies(&p));
                 let mut moved = Vec::new();
                 model.pose_rest(&p, &rest, &mut moved);
+                assert_eq!(fixed.pose(&model, &rest, &p), moved);
                 let whole = super::super::fit::coverage(&model, &moved, cam);
                 let want = super::super::global::xor(whole.covered(), &matte);
                 assert_eq!(fixed.xor(&moved, cam, &matte), want, "{}", CHAINS[c].name);
