@@ -161,13 +161,7 @@ pub struct Accuracy3d {
 
 /// Rest height of a shape (metres).
 fn stature(model: &BodyModel, shape: &[f64]) -> f64 {
-    let rest = model.rest_shape(shape);
-    let (lo, hi) = rest
-        .vertices
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(l, h), v| {
-            (l.min(v[1] as f64), h.max(v[1] as f64))
-        });
+    let (lo, hi) = crate::model::measure::vertical_extent(&model.rest_shape(shape).vertices);
     hi - lo
 }
 

@@ -71,6 +71,13 @@ pub struct Landmarks {
     pub hole_loops: Vec<Vec<u32>>,
 }
 
+/// Lowest and highest y of a mesh (metres): its height is the difference.
+pub fn vertical_extent(vertices: &[[f32; 3]]) -> (f64, f64) {
+    vertices.iter().fold((f64::MAX, f64::MIN), |(lo, hi), v| {
+        (lo.min(v[1] as f64), hi.max(v[1] as f64))
+    })
+}
+
 /// The six geometric attributes of a rest-pose mesh in metres; muscularity is left at 0 for the
 /// caller (the model) to fill in.
 pub fn measure_geometry(
@@ -78,9 +85,7 @@ pub fn measure_geometry(
     triangles: &[[u32; 3]],
     lm: &Landmarks,
 ) -> [f64; ATTRIBUTE_COUNT] {
-    let (lo, hi) = vertices.iter().fold((f64::MAX, f64::MIN), |(lo, hi), v| {
-        (lo.min(v[1] as f64), hi.max(v[1] as f64))
-    });
+    let (lo, hi) = vertical_extent(vertices);
     let y = |i: u32| vertices[i as usize][1] as f64;
     let girth = |h: f64| 100.0 * cross_section_girth(vertices, triangles, &lm.torso_triangles, h);
     [

@@ -59,16 +59,18 @@ pub const CHAINS: [Chain; 5] = [
 
 /// Silhouette XOR between the model's covered pixels (image indices) and a matte.
 pub fn xor(covered: impl Iterator<Item = usize>, matte: &Mask) -> usize {
-    // Model pixels outside the matte, plus matte pixels the model misses.
-    let (mut model_only, mut both) = (0, 0);
+    let (mut count, mut in_matte) = (0, 0);
     for i in covered {
-        if matte.inside[i] {
-            both += 1;
-        } else {
-            model_only += 1;
-        }
+        count += 1;
+        in_matte += matte.inside[i] as usize;
     }
-    model_only + matte.area() - both
+    xor_of_counts(count, in_matte, matte)
+}
+
+/// The XOR of a model silhouette of `count` pixels, `in_matte` of them inside the matte: model
+/// pixels outside the matte plus matte pixels the model misses.
+pub fn xor_of_counts(count: usize, in_matte: usize, matte: &Mask) -> usize {
+    (count - in_matte) + (matte.area() - in_matte)
 }
 
 /// Mean |signed distance to the matte| of the model contour pixels that belong to each chain.

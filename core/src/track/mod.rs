@@ -213,23 +213,20 @@ impl<'a> View<'a> {
 
     /// This view's share of the global score: silhouette XOR (pixels) plus the robust feature
     /// residuals (pixels², each capped at 25) plus the pins' residuals (pixels²,
-    /// ×[`PIN_SCORE`]). `fixed`: a chain search's fixed part, used when the pose moves only
-    /// that chain.
+    /// ×[`PIN_SCORE`]). `search`: a chain search whose chain alone the pose moves, and this
+    /// view's index in it.
     fn score(
         &self,
         model: &BodyModel,
         posed: &[[f32; 3]],
-        pose: &Pose,
         t: usize,
         obs: &[SurfaceObs],
-        fixed: Option<&silhouette::FixedPart>,
+        search: Option<(&silhouette::ChainSearch, usize)>,
     ) -> f64 {
-        let xor = match fixed {
-            Some(f) if f.applies(pose) => f.xor(posed, &self.cam, &self.mattes[t]),
-            _ => {
-                let silhouette = fit::coverage(model, posed, &self.cam);
-                global::xor(silhouette.covered(), &self.mattes[t])
-            }
+        let matte = &self.mattes[t];
+        let xor = match search {
+            Some((s, v)) => s.xor(v, posed, &self.cam, matte),
+            None => global::xor(fit::coverage(model, posed, &self.cam).covered(), matte),
         };
         let residual = |o: &SurfaceObs| {
             let uv = self.cam.project(surface_point(model, posed, o));
@@ -246,18 +243,20 @@ impl Clip<'_> {
         self.views[0].mattes.len()
     }
 
-    /// Global score of a pose: the sum of the views' scores ([`View::score`]).
+    /// Global score of a pose: the sum of the views' scores ([`View::score`]). `search`: a
+    /// chain search, used when the pose moves only its chain.
     fn global_score(
         &self,
         rest: &crate::model::RestShape,
         pose: &Pose,
         t: usize,
         obs: &[Vec<SurfaceObs>],
-        fixed: Option<&[silhouette::FixedPart]>,
+        search: Option<&silhouette::ChainSearch>,
     ) -> f64 {
-        let posed = match fixed.and_then(|f| f.first()) {
-            Some(f) if f.applies(pose) => f.pose(self.model, rest, pose),
-            _ => {
+        let search = search.filter(|s| s.applies(pose));
+        let posed = match search {
+            Some(s) => s.pose(self.model, rest, pose),
+            None => {
                 let mut posed = Vec::new();
                 self.model.pose_rest(pose, rest, &mut posed);
                 posed
@@ -266,10 +265,7 @@ impl Clip<'_> {
         self.views
             .iter()
             .enumerate()
-            .map(|(v, view)| {
-                let f = fixed.map(|f| &f[v]);
-                view.score(self.model, &posed, pose, t, &obs[v], f)
-            })
+            .map(|(v, view)| view.score(self.model, &posed, t, &obs[v], search.map(|s| (s, v))))
             .sum()
     }
 
@@ -329,20 +325,9 @@ impl Clip<'_> {
             let (p, x) = if *e > self.opts.chain_threshold {
                 let mut posed = Vec::new();
                 self.model.pose_rest(&pose, &rest, &mut posed);
-                let fixed: Vec<silhouette::FixedPart> = self
-                    .views
-                    .iter()
-                    .map(|v| {
-                        silhouette::FixedPart::new(
-                            &self.splits[c],
-                            &pose,
-                            &posed,
-                            &v.cam,
-                            &v.mattes[t],
-                        )
-                    })
-                    .collect();
-                let score = |p: &Pose| self.global_score(&rest, p, t, &obs, Some(&fixed));
+                let views = self.views.iter().map(|v| (&v.cam, &v.mattes[t]));
+                let search = silhouette::ChainSearch::new(&self.splits[c], &pose, posed, views);
+                let score = |p: &Pose| self.global_score(&rest, p, t, &obs, Some(&search));
                 global::search_chain(&pose, c, self.opts.particles, t as u64, margin, &score)
             } else {
                 match global::swapped(&pose, c) {
@@ -374,6 +359,7 @@ impl Clip<'_> {
                 .iter()
                 .enumerate()
                 .filter(|(c, ch)| ch.mirror > Some(*c));
+            let mut current = score(&r.pose);
             for (c, _) in pairs {
                 let Some(p) = global::swapped(&r.pose, c) else {
                     continue;
@@ -381,8 +367,9 @@ impl Clip<'_> {
                 let t3 = Instant::now();
                 let alt = fit::fit(self.model, shape, &p, &targets, &self.opts.fit, false);
                 timings.local += t3.elapsed().as_secs_f64();
-                if score(&alt.pose) < score(&r.pose) {
-                    r = alt;
+                let x = score(&alt.pose);
+                if x < current {
+                    (r, current) = (alt, x);
                 }
             }
         }
@@ -526,12 +513,7 @@ impl Clip<'_> {
             .iter()
             .map(|c| {
                 let r = fit::fit(self.model, shape, c, &targets, &self.opts.fit, false);
-                let f = FrameFit {
-                    pose: r.pose,
-                    error: r.error,
-                    views: r.views,
-                };
-                (self.initial_score(&f), f.pose)
+                (self.initial_score(&r.pose, &r.views), r.pose)
             })
             .collect();
         timings.local += t0.elapsed().as_secs_f64();
@@ -541,15 +523,15 @@ impl Clip<'_> {
 
     /// Silhouette XOR summed over the views, less (monocular) the facing bonus: how the
     /// initial candidates are ranked.
-    fn initial_score(&self, f: &FrameFit) -> f64 {
+    fn initial_score(&self, pose: &Pose, views: &[ModelView]) -> f64 {
         let xor: usize = self
             .views
             .iter()
-            .zip(&f.views)
+            .zip(views)
             .map(|(v, mv)| global::xor(mv.vis.covered().map(|(i, _)| i), &v.mattes[0]))
             .sum();
         let bonus = match self.views.as_slice() {
-            [v] => init::facing_bonus(&f.pose, &v.mattes[0]),
+            [v] => init::facing_bonus(pose, &v.mattes[0]),
             _ => 0.0,
         };
         xor as f64 - bonus
@@ -752,11 +734,11 @@ fn run(
     if !progress("features", 0, 1) {
         return Err(TrackerError::Aborted);
     }
-    let mut pins = pins_by_frame(model, &opts.pins, first_frame, n, inputs.len())?;
+    let pins = pins_by_frame(model, &opts.pins, first_frame, n, inputs.len())?;
     let t0 = Instant::now();
     let views: Vec<View> = inputs
         .iter()
-        .zip(pins.drain(..))
+        .zip(pins)
         .map(|(v, p)| View::new(v.camera.clone(), v.frames, v.mattes, p))
         .collect();
     timings.features = t0.elapsed().as_secs_f64();
@@ -779,7 +761,7 @@ fn run(
         .take(INIT_CANDIDATES)
         .map(|c| {
             let f = clip.fit_frame(0, &mean, c, None, &mut timings);
-            (clip.initial_score(&f), f.pose)
+            (clip.initial_score(&f.pose, &f.views), f.pose)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|b| b.1)

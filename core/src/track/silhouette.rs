@@ -3,7 +3,7 @@
 //! they are rasterised once per search, and each particle rasterises only the moving part.
 //! The XOR is exactly that of the whole model (coverage is a union over triangles).
 
-use super::global::CHAINS;
+use super::global::{xor_of_counts, CHAINS};
 use super::mask::Mask;
 use crate::camera::Camera;
 use crate::model::skeleton::{DofKind, DOFS, JOINT_COUNT, PARENTS};
@@ -95,13 +95,7 @@ pub fn splits(model: &BodyModel) -> Vec<ChainSplit> {
                     .iter()
                     .any(|&j| moved[j as usize])
             };
-            let moves = |t: &[u32; 3]| {
-                t.iter().any(|&v| {
-                    model.skin.joints[v as usize]
-                        .iter()
-                        .any(|&j| moved[j as usize])
-                })
-            };
+            let moves = |t: &[u32; 3]| t.iter().any(|&v| moved_vertex(v));
             ChainSplit {
                 dofs,
                 moved_vertices: (0..model.vertex_count as u32)
@@ -114,40 +108,50 @@ pub fn splits(model: &BodyModel) -> Vec<ChainSplit> {
         .collect()
 }
 
-/// The fixed part of one search: the base pose and its posed vertices, the pixels its fixed
-/// triangles cover, and how many of them lie in the matte.
-pub struct FixedPart<'a> {
+/// One chain search: the base pose and its posed vertices, and per view the pixels the fixed
+/// triangles cover and how many of them lie in the matte.
+pub struct ChainSearch<'a> {
     split: &'a ChainSplit,
     base: Pose,
     base_posed: Vec<[f32; 3]>,
+    views: Vec<FixedView>,
+}
+
+struct FixedView {
     covered: Vec<bool>,
     count: usize,
     in_matte: usize,
 }
 
-impl<'a> FixedPart<'a> {
-    pub fn new(
+impl<'a> ChainSearch<'a> {
+    /// `views`: each view's camera and matte at the searched frame.
+    pub fn new<'v>(
         split: &'a ChainSplit,
         base: &Pose,
-        posed: &[[f32; 3]],
-        cam: &Camera,
-        matte: &Mask,
+        posed: Vec<[f32; 3]>,
+        views: impl Iterator<Item = (&'v Camera, &'v Mask)>,
     ) -> Self {
-        let cov = split.fixed.coverage(posed, cam);
-        let mut covered = vec![false; matte.inside.len()];
-        let (mut count, mut in_matte) = (0, 0);
-        for i in cov.covered() {
-            covered[i] = true;
-            count += 1;
-            in_matte += matte.inside[i] as usize;
-        }
-        FixedPart {
+        let views = views
+            .map(|(cam, matte)| {
+                let mut covered = vec![false; matte.inside.len()];
+                let (mut count, mut in_matte) = (0, 0);
+                for i in split.fixed.coverage(&posed, cam).covered() {
+                    covered[i] = true;
+                    count += 1;
+                    in_matte += matte.inside[i] as usize;
+                }
+                FixedView {
+                    covered,
+                    count,
+                    in_matte,
+                }
+            })
+            .collect();
+        ChainSearch {
             split,
             base: *base,
-            base_posed: posed.to_vec(),
-            covered,
-            count,
-            in_matte,
+            base_posed: posed,
+            views,
         }
     }
 
@@ -156,7 +160,7 @@ impl<'a> FixedPart<'a> {
         (0..POSE_DOFS).all(|d| self.split.dofs[d] || pose.0[d] == self.base.0[d])
     }
 
-    /// The posed vertices at `pose` (which [`FixedPart::applies`] to): the base's, with the
+    /// The posed vertices at `pose` (which [`ChainSearch::applies`] to): the base's, with the
     /// moved vertices posed again (bit-identical to posing them all).
     pub fn pose(&self, model: &BodyModel, rest: &RestShape, pose: &Pose) -> Vec<[f32; 3]> {
         let mut posed = self.base_posed.clone();
@@ -164,18 +168,18 @@ impl<'a> FixedPart<'a> {
         posed
     }
 
-    /// Silhouette XOR of the whole model at `pose` (which [`FixedPart::applies`] to), given its
-    /// posed vertices.
-    pub fn xor(&self, posed: &[[f32; 3]], cam: &Camera, matte: &Mask) -> usize {
-        let (mut count, mut in_matte) = (self.count, self.in_matte);
+    /// Silhouette XOR of the whole model in view `view` at a pose that
+    /// [`ChainSearch::applies`], given its posed vertices.
+    pub fn xor(&self, view: usize, posed: &[[f32; 3]], cam: &Camera, matte: &Mask) -> usize {
+        let f = &self.views[view];
+        let (mut count, mut in_matte) = (f.count, f.in_matte);
         for i in self.split.moving.coverage(posed, cam).covered() {
-            if !self.covered[i] {
+            if !f.covered[i] {
                 count += 1;
                 in_matte += matte.inside[i] as usize;
             }
         }
-        // Model pixels outside the matte, plus matte pixels the model misses.
-        (count - in_matte) + (matte.area() - in_matte)
+        xor_of_counts(count, in_matte, matte)
     }
 }
 
@@ -221,7 +225,7 @@ mod tests {
         model.pose_rest(&base, &rest, &mut posed);
         let matte = Mask::from_alpha(320, 240, &scene.render(0, 0).mask);
         for (c, split) in splits.iter().enumerate() {
-            let fixed = FixedPart::new(split, &base, &posed, cam, &matte);
+            let fixed = ChainSearch::new(split, &base, posed.clone(), [(cam, &matte)].into_iter());
             for k in 0..3 {
                 let mut p = base;
                 let d = Pose::dof(CHAINS[c].dofs[k % CHAINS[c].dofs.len()]).unwrap();
@@ -232,7 +236,12 @@ mod tests {
                 assert_eq!(fixed.pose(&model, &rest, &p), moved);
                 let whole = super::super::fit::coverage(&model, &moved, cam);
                 let want = super::super::global::xor(whole.covered(), &matte);
-                assert_eq!(fixed.xor(&moved, cam, &matte), want, "{}", CHAINS[c].name);
+                assert_eq!(
+                    fixed.xor(0, &moved, cam, &matte),
+                    want,
+                    "{}",
+                    CHAINS[c].name
+                );
             }
             let mut other = base;
             other.0[0] += 0.01;
