@@ -39,6 +39,11 @@ fn eval_clip(d: &str, track: &str) -> std::process::Output {
 fn synth(d: &str, extra: &[&str]) {
     let base = ["synth", "--size", "320x180", "--mask-noise", "1", "-o", d];
     let out = run(&[&base[..], extra].concat());
+    assert_ok(&out);
+}
+
+/// Fails with the command's stderr unless it succeeded.
+fn assert_ok(out: &std::process::Output) {
     assert!(
         out.status.success(),
         "{}",
@@ -59,20 +64,12 @@ fn tracks_a_synthetic_walk_and_evaluates_it() {
     synth(d, &["--motion", "walk", "--frames", "8", "--seed", "6"]);
     let fit = format!("{d}/fit.track");
     let out = track_clip(d, &["-o", &fit]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["frames"], 8);
     assert!(summary["stages"]["local"].as_f64().unwrap() > 0.0);
     let out = eval_clip(d, &fit);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let ev: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(ev["frames"].as_array().unwrap().len(), 8);
     let iou = ev["mean_iou_truth"].as_f64().unwrap();
@@ -111,11 +108,7 @@ fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
     std::fs::write(&pin_file, serde_json::to_string(&pins).unwrap()).unwrap();
     let pinned = format!("{d}/pinned.track");
     let out = track_clip(d, &["--pins", &pin_file, "-o", &pinned]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     assert_eq!(Track::read(pinned.as_ref(), None).unwrap().pins.len(), 7);
     let out = eval_clip(d, &pinned);
     let ev_pinned: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -171,11 +164,7 @@ fn bench_track_reports_seconds_per_frame_per_stage() {
     let out = run(&[
         "bench", "track", "--json", "--count", "3", "--size", "200x150",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["frames"], 3);
     assert_eq!(v["size"], serde_json::json!([200, 150]));
@@ -218,11 +207,7 @@ fn tracks_four_calibrated_views_in_3d() {
         run(&a)
     };
     let out = with(&["-o", &fit]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["views"], 4);
     let track = bodyreshape_core::trackfile::Track::read(fit.as_ref(), None).unwrap();
@@ -239,11 +224,7 @@ fn tracks_four_calibrated_views_in_3d() {
         "--view",
         "3",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let ev: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let a = &ev["accuracy_3d"];
     let (joints, height) = (
