@@ -168,3 +168,140 @@ fn calibrated_views_that_do_not_fit_are_named() {
         Some("view 1: frames are 96×64, the camera expects 48×32")
     );
 }
+
+#[test]
+fn retracking_replaces_one_side_of_the_start_frame_only() {
+    use bodyreshape_core::synth::{Scene, SynthOptions};
+    use bodyreshape_core::track::retrack::{retrack, Direction};
+    use bodyreshape_core::track::{image::Gray, mask::Mask, track, TrackOptions};
+    let m = model();
+    let (w, h, n) = (160, 90, 6);
+    let opts = SynthOptions {
+        frames: n,
+        width: w,
+        height: h,
+        ..Default::default()
+    };
+    let scene = Scene::new(m, &opts).unwrap();
+    let (frames, mattes): (Vec<Gray>, Vec<Mask>) = (0..n)
+        .map(|i| {
+            let r = scene.render(i, 0);
+            (
+                Gray::from_rgb8(w, h, &r.rgb),
+                Mask::from_alpha(w, h, &r.mask),
+            )
+        })
+        .unzip();
+    let go = |_: &str, _: usize, _: usize| true;
+    let o = TrackOptions {
+        keyframes: 3,
+        ..TrackOptions::default()
+    };
+    let (t, _) = track(m, &frames, &mattes, 1, 25.0, &o, &go).unwrap();
+    // Forward from frame 3: frames 1–2 keep their poses bit for bit.
+    let (f, _) = retrack(
+        m,
+        &t,
+        &frames[2..],
+        &mattes[2..],
+        3,
+        Direction::Forward,
+        &o,
+        &go,
+    )
+    .unwrap();
+    assert_eq!(f.frames.len(), n);
+    assert_eq!(f.frames[..2], t.frames[..2]);
+    assert_eq!(
+        (f.shape.clone(), f.views.clone()),
+        (t.shape.clone(), t.views.clone())
+    );
+    // Backward from frame 4: frames 5–6 keep theirs.
+    let (b, _) = retrack(
+        m,
+        &t,
+        &frames[..4],
+        &mattes[..4],
+        1,
+        Direction::Backward,
+        &o,
+        &go,
+    )
+    .unwrap();
+    assert_eq!(b.frames[4..], t.frames[4..]);
+    // The re-tracked frames stay on the body: their joints project within a few pixels of
+    // the first track's (the body is 60 px tall here).
+    let cam = &t.views[0];
+    for r in [&f, &b] {
+        for (a, b) in r.frames.iter().zip(&t.frames) {
+            let (ja, jb) = (
+                m.pose(&a.pose, &t.shape).joints,
+                m.pose(&b.pose, &t.shape).joints,
+            );
+            let d = ja
+                .iter()
+                .zip(&jb)
+                .map(|(p, q)| {
+                    let (u, v) = (cam.project(*p), cam.project(*q));
+                    (u[0] - v[0]).hypot(u[1] - v[1])
+                })
+                .sum::<f64>()
+                / ja.len() as f64;
+            assert!(d < 3.0, "frame {}: joints moved {d} px", a.frame);
+        }
+    }
+    // A start frame the track lacks, and frames of another size, are named.
+    let mut short = t.clone();
+    short.frames.retain(|f| f.frame != 3);
+    let e = retrack(
+        m,
+        &short,
+        &frames[2..],
+        &mattes[2..],
+        3,
+        Direction::Forward,
+        &o,
+        &go,
+    );
+    assert_eq!(
+        e.err().unwrap().to_string(),
+        "cannot re-track: frame 3 is not in the track: track it first"
+    );
+    let tiny = vec![Gray::new(8, 8); 2];
+    let tiny_m = vec![Mask::from_alpha(8, 8, &[255; 64]); 2];
+    let e = retrack(m, &t, &tiny, &tiny_m, 1, Direction::Forward, &o, &go);
+    assert_eq!(
+        e.err().unwrap().to_string(),
+        "cannot re-track: the frames are 8×8 but the track's camera is 160×90"
+    );
+}
+
+#[test]
+fn the_picked_vertex_is_on_the_visible_surface_under_the_pen() {
+    use bodyreshape_core::render::{pick_vertex, visibility, NO_TRIANGLE};
+    use bodyreshape_core::synth::{Scene, SynthOptions};
+    let m = model();
+    let scene = Scene::new(m, &SynthOptions::default()).unwrap();
+    let truth = scene.track();
+    let (cam, shape, pose) = (&truth.views[0], &truth.shape, truth.frames[0].pose);
+    let w = cam.image_size()[0] as usize;
+    let posed = m.pose(&pose, shape);
+    let vis = visibility(m, &pose, shape, cam);
+    // The pelvis's projection is on the body; the pick there is a corner of a triangle seen
+    // within the radius, near the pen, and on the visible surface (not the far side).
+    let c = cam.project(posed.joints[0]);
+    let at = [c[0], c[1]];
+    let i = at[1] as usize * w + at[0] as usize;
+    assert_ne!(vis.triangle(i), NO_TRIANGLE, "the body covers the pelvis");
+    let v = pick_vertex(m, &pose, shape, cam, at, 8.0).expect("a vertex under the pen");
+    let p = cam.project(posed.vertices[v as usize].map(|c| c as f64));
+    assert!((p[0] - at[0]).hypot(p[1] - at[1]) <= 8.0);
+    let seen = vis.depth(p[1] as usize * w + p[0] as usize);
+    assert!(
+        (p[2] - seen).abs() < 0.05,
+        "depth {} vs visible {seen}",
+        p[2]
+    );
+    // Away from the body nothing is picked.
+    assert_eq!(pick_vertex(m, &pose, shape, cam, [2.0, 2.0], 8.0), None);
+}

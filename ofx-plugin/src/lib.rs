@@ -6,5 +6,6 @@ pub mod ofx;
 pub mod reshape;
 mod shared;
 pub mod track;
+mod viewer;
 
 export_plugins!(reshape::RECORD, track::RECORD);

@@ -1,9 +1,11 @@
 //! The Body Reshape node: warps each frame so the tracked actor takes the edited shape.
 
+use crate::ofx::sys::interact::{effect_of, set_overlay, Interact, Overlay};
 use crate::ofx::{
-    self, stat, sys, Depth, DoubleParam, Effect, Image, ParamSet, PropSet, RenderArgs,
+    self, is_name, stat, sys, Depth, DoubleParam, Effect, Image, ParamSet, PropSet, RenderArgs,
 };
 use crate::shared::{self, TrackCache, TrackResult};
+use crate::viewer;
 use bodyreshape_core::edit::overlay::{draw_points, SOURCE_RGB, TARGET_RGB};
 use bodyreshape_core::edit::{constraint_vertices, constraints_for_frame, FrameEdit};
 use bodyreshape_core::model::{Attribute, BodyModel, Edit};
@@ -123,7 +125,43 @@ fn dispatch(action: &str, effect: Effect, in_args: PropSet, out_args: PropSet) -
 
 fn describe(effect: Effect) -> ofx::Result<i32> {
     ofx::describe_effect(effect, "Body Reshape", DESCRIPTION, false)?;
+    set_overlay::<ReshapeOverlay>(&effect.props()?)?;
     Ok(stat::OK)
+}
+
+/// The read-only overlay: the tracked model and the pins of the current frame in the
+/// chosen view, as Body Track draws them (pins are edited there).
+struct ReshapeOverlay;
+
+impl Overlay for ReshapeOverlay {
+    const LABEL: &'static str = "Body Reshape";
+    fn dispatch(
+        action: &str,
+        _interact: Interact,
+        in_args: PropSet,
+        _out_args: PropSet,
+    ) -> ofx::Result<i32> {
+        let is = |name: &[u8]| is_name(name, action);
+        if is(k::kOfxActionDescribe)
+            || is(k::kOfxActionCreateInstance)
+            || is(k::kOfxActionDestroyInstance)
+        {
+            return Ok(stat::OK);
+        }
+        if !is(k::kOfxInteractActionDraw) {
+            return ofx::reply_default();
+        }
+        let effect = effect_of(&in_args)?;
+        let time = in_args.get_double(k::kOfxPropTime, 0)?;
+        let settings = Settings::at(&effect.params()?, time)?;
+        sys::with_instance_data(effect, |i: &Instance| {
+            match i.track(&settings.track_file).as_deref() {
+                Ok(Ok(track)) => viewer::draw(&in_args, i.shared.model, track, settings.view),
+                // Nothing to draw; the render reports why.
+                _ => Ok(stat::OK),
+            }
+        })
+    }
 }
 
 fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {

@@ -24,11 +24,24 @@ pub fn model(bundle: &Path) -> Result<&'static BodyModel, String> {
         .map_err(Clone::clone)
 }
 
-type TrackKey = (PathBuf, u64, SystemTime);
+/// Path, size, modification time and file identity: the track writer replaces the file by
+/// renaming a new one over it, so two writes within the file system's clock tick still differ.
+type TrackKey = (PathBuf, u64, SystemTime, u64);
+#[cfg(unix)]
+fn file_id(meta: &std::fs::Metadata) -> u64 {
+    std::os::unix::fs::MetadataExt::ino(meta)
+}
+
+#[cfg(not(unix))]
+fn file_id(_: &std::fs::Metadata) -> u64 {
+    0
+}
+
 /// A read track, or why it could not be read.
 pub type TrackResult = Arc<Result<Track, String>>;
 
-/// The track at a path, read again only when the path, size or modification time change.
+/// The track at a path, read again only when the path, size, modification time or the file
+/// (its inode, on Unix) change.
 #[derive(Default)]
 pub struct TrackCache(Mutex<Option<(TrackKey, TrackResult)>>);
 
@@ -44,6 +57,7 @@ impl TrackCache {
             path.to_path_buf(),
             meta.len(),
             meta.modified().unwrap_or(SystemTime::UNIX_EPOCH),
+            file_id(&meta),
         );
         let mut cache = self.0.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((k, t)) = cache.as_ref() {

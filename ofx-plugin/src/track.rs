@@ -3,13 +3,16 @@
 //! model's outline and joints over it for checking.
 
 mod frames;
+mod interact;
 mod overlay;
 mod run;
 
+use crate::ofx::sys::interact::set_overlay;
 use crate::ofx::{self, is_name, stat, sys, Depth, Effect, Image, ParamSet, PropSet, RenderArgs};
 use crate::shared::{self, TrackCache};
 use bodyreshape_core::model::BodyModel;
-use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
+use bodyreshape_core::track::retrack::Direction;
+use bodyreshape_core::track::smooth::{smooth_frames, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{TrackOptions, TrackerError};
 use bodyreshape_core::trackfile::{Link, Pin, Track};
 use bodyreshape_core::warp::image::Sample;
@@ -56,6 +59,10 @@ const LAST: &str = "lastFrame";
 const KEYFRAMES: &str = "keyframes";
 const SMOOTHING: &str = "smoothing";
 const TRACK: &str = "track";
+const TRACK_FORWARD: &str = "trackForward";
+const TRACK_BACKWARD: &str = "trackBackward";
+const PIN_EDITING: &str = "pinEditing";
+const CLEAR_PINS: &str = "clearPins";
 const OUTPUT: &str = "output";
 /// The matte input of the General context; its alpha is the actor's silhouette.
 const MATTE_CLIP: &[u8] = b"Matte\0";
@@ -91,6 +98,7 @@ fn describe(effect: Effect) -> ofx::Result<i32> {
     // Track fetches every frame of the range (OFX: images at other times need temporal
     // clip access).
     ofx::describe_effect(effect, "Body Track", DESCRIPTION, true)?;
+    set_overlay::<interact::TrackOverlay>(&effect.props()?)?;
     Ok(stat::OK)
 }
 
@@ -182,6 +190,36 @@ filter), so the reshape does not jitter with per-frame fitting noise. 0 is off."
         "Track the frame range and write the track file. The previous file stays untouched if \
          tracking fails or is cancelled.",
     )?;
+    ofx::define_button(
+        &params,
+        TRACK_FORWARD,
+        "Track Forward",
+        "Re-track from the current frame to the end of the range with the track file's body \
+         shape and pins (place pins in the viewer where the fit is wrong). Earlier frames keep \
+         their poses.",
+    )?;
+    ofx::define_button(
+        &params,
+        TRACK_BACKWARD,
+        "Track Backward",
+        "Re-track from the current frame back to the start of the range with the track file's \
+         body shape and pins. Later frames keep their poses.",
+    )?;
+    ofx::define_bool(
+        &params,
+        PIN_EDITING,
+        "Edit Pins in Viewer",
+        "The viewer shows the tracked model (outline, skeleton, joints) and the pins of the \
+         current frame. Drag a point of the model to where it belongs in the image to pin it \
+         there (drag a pin to move it); then Track Forward, Track Backward or Track fit the pins.",
+        true,
+    )?;
+    ofx::define_button(
+        &params,
+        CLEAR_PINS,
+        "Clear Frame Pins",
+        "Remove the pins of the current frame from the track file.",
+    )?;
     ofx::define_choice(
         &params,
         OUTPUT,
@@ -191,6 +229,18 @@ filter), so the reshape does not jitter with per-frame fitting noise. 0 is off."
         &["Source", "Overlay"],
     )?;
     Ok(stat::OK)
+}
+
+/// What a track run reads from the node.
+struct Setup {
+    path: PathBuf,
+    source: ofx::Clip,
+    matte: MatteSource,
+    /// The node's frame range.
+    range: (i64, i64),
+    frame_rate: f64,
+    keyframes: usize,
+    smoothing: f64,
 }
 
 /// Per-instance state; render threads share it.
@@ -285,9 +335,24 @@ impl Instance {
     fn instance_changed(&self, effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
         let name = in_args.get_str(k::kOfxPropName, 0)?;
         let time = in_args.get_double(k::kOfxPropTime, 0)?;
-        if name == TRACK {
+        let direction = match name.as_str() {
+            TRACK => Some(None),
+            TRACK_FORWARD => Some(Some(Direction::Forward)),
+            TRACK_BACKWARD => Some(Some(Direction::Backward)),
+            _ => None,
+        };
+        if let Some(direction) = direction {
             self.clear_message(effect);
-            return match self.track_clip(effect, time) {
+            return match self.track_clip(effect, time, direction) {
+                Ok(()) => Ok(stat::OK),
+                Err(e) => {
+                    self.post(effect, &e.to_string());
+                    Ok(stat::FAILED)
+                }
+            };
+        }
+        if name == CLEAR_PINS {
+            return match self.clear_pins(effect, time.round() as i64) {
                 Ok(()) => Ok(stat::OK),
                 Err(e) => {
                     self.post(effect, &e.to_string());
@@ -301,9 +366,8 @@ impl Instance {
         Ok(stat::OK)
     }
 
-    /// The Track button: fetch the frames, track, write the file atomically. Errors leave
-    /// the previous file untouched; so does a cancel, which the user is told about.
-    fn track_clip(&self, effect: Effect, time: f64) -> ofx::Result<()> {
+    /// What a track run reads from the node at `time`.
+    fn setup(&self, effect: Effect, time: f64) -> ofx::Result<Setup> {
         let params = effect.params()?;
         let path = Self::track_path(&params)?;
         if path.as_os_str().is_empty() {
@@ -313,7 +377,7 @@ impl Instance {
         }
         let source = effect.clip(k::kOfxImageEffectSimpleSourceClipName)?;
         let src_props = source.props()?;
-        let (first, last) = if params.get(WHOLE_RANGE)?.int_at(time)? != 0 {
+        let range = if params.get(WHOLE_RANGE)?.int_at(time)? != 0 {
             let r = src_props.get_doubles::<2>(k::kOfxImageEffectPropFrameRange)?;
             (r[0].ceil() as i64, r[1].floor() as i64)
         } else {
@@ -322,8 +386,11 @@ impl Instance {
                 params.get(LAST)?.int_at(time)? as i64,
             )
         };
-        if last < first {
-            return Err(ofx::Error::Msg(format!("empty frame range {first}–{last}")));
+        if range.1 < range.0 {
+            return Err(ofx::Error::Msg(format!(
+                "empty frame range {}–{}",
+                range.0, range.1
+            )));
         }
         let frame_rate = src_props
             .get_double(k::kOfxImageEffectPropFrameRate, 0)
@@ -347,46 +414,106 @@ impl Instance {
         } else {
             MatteSource::SourceAlpha
         };
-        let keyframes = params.get(KEYFRAMES)?.int_at(time)?.max(1) as usize;
-        let smoothing = params.get(SMOOTHING)?.double_at(time)?;
-        let bar = effect.progress(&format!("Body Track: frames {first}–{last}"));
+        Ok(Setup {
+            path,
+            source,
+            matte,
+            range,
+            frame_rate,
+            keyframes: params.get(KEYFRAMES)?.int_at(time)?.max(1) as usize,
+            smoothing: params.get(SMOOTHING)?.double_at(time)?,
+        })
+    }
+
+    /// The Track button (`direction` None): fetch the frames, track, write the file
+    /// atomically. Track Forward / Backward: re-track the file's track from the current frame
+    /// to the range's end or start, with the file's pins; the other frames keep their poses.
+    /// Errors leave the previous file untouched; so does a cancel, which the user is told about.
+    fn track_clip(
+        &self,
+        effect: Effect,
+        time: f64,
+        direction: Option<Direction>,
+    ) -> ofx::Result<()> {
+        let s = self.setup(effect, time)?;
+        let (first, last) = s.range;
+        let from = time.round() as i64;
+        let old = match direction {
+            None => None,
+            Some(_) if !(first..=last).contains(&from) => {
+                return Err(ofx::Error::Msg(format!(
+                    "the current frame {from} is outside the tracked range {first}–{last}"
+                )))
+            }
+            Some(d) => Some((
+                Track::read(&s.path, Some(self.model.hash())).map_err(|e| {
+                    ofx::Error::Msg(format!(
+                        "re-tracking needs the track file: press Track first ({e})"
+                    ))
+                })?,
+                d,
+            )),
+        };
+        let (first, last, label) = match direction {
+            None => (first, last, format!("Body Track: frames {first}–{last}")),
+            Some(Direction::Forward) => (from, last, format!("Body Track: frames {from} → {last}")),
+            Some(Direction::Backward) => {
+                (first, from, format!("Body Track: frames {from} → {first}"))
+            }
+        };
+        let bar = effect.progress(&label);
         let cancelled = || {
             effect.warning_message(&format!(
                 "Body Track: tracking cancelled; {} was left unchanged.",
-                path.display()
+                s.path.display()
             ));
             Ok(())
         };
         let Some((grays, mattes)) =
-            frames::fetch(source, &matte, (first, last), &bar, FETCH_SHARE)?
+            frames::fetch(s.source, &s.matte, (first, last), &bar, FETCH_SHARE)?
         else {
             return cancelled();
         };
-        let (pins, links) = user_constraints(self.model, &path, first..=last);
+        let (pins, links) = match &old {
+            None => user_constraints(self.model, &s.path, first..=last),
+            Some((t, _)) => (t.pins.clone(), t.links.clone()),
+        };
         let run = run::Run {
             model: self.model,
             frames: &grays,
             mattes: &mattes,
             first_frame: first,
-            frame_rate,
+            frame_rate: s.frame_rate,
             options: TrackOptions {
-                keyframes,
+                keyframes: s.keyframes,
                 pins,
                 ..TrackOptions::default()
             },
+            retrack: old.as_ref().map(|(t, d)| (t, *d)),
         };
         let mut track = match run.run(&bar, FETCH_SHARE)? {
             Ok(t) => t,
             Err(TrackerError::Aborted) => return cancelled(),
             Err(e) => return Err(ofx::Error::Msg(tracker_error(&e, first))),
         };
-        smooth_track(&mut track, smoothing);
+        smooth_frames(&mut track, first..=last, s.smoothing);
         track.links = links;
         track
-            .write(&path)
+            .write(&s.path)
             .map_err(|e| ofx::Error::Msg(format!("cannot write the track file: {e}")))?;
         bar.update(1.0);
         Ok(())
+    }
+
+    /// Clear Frame Pins: the track file without the pins of `frame`.
+    fn clear_pins(&self, effect: Effect, frame: i64) -> ofx::Result<()> {
+        let path = Self::track_path(&effect.params()?)?;
+        let mut track = Track::read(&path, Some(self.model.hash()))
+            .map_err(|e| ofx::Error::Msg(format!("cannot clear the pins: {e}")))?;
+        track.pins.retain(|p| !(p.frame == frame && p.view == 0));
+        track
+            .write(&path)
+            .map_err(|e| ofx::Error::Msg(format!("cannot write the track file: {e}")))
     }
 
     fn post(&self, effect: Effect, msg: &str) {

@@ -684,3 +684,74 @@ fn each_view_of_a_multi_view_track_warps_with_its_camera() {
         assert!(e_right < 0.1 * e_wrong.min(e_none), "view {}", c.view);
     }
 }
+
+/// Body Reshape's overlay is read-only: it draws the tracked model's outline along the
+/// actor's silhouette, a marker per joint and the frame's pins, and leaves the pen to the host.
+#[test]
+fn overlay_draws_the_track_and_its_pins_read_only() {
+    use bodyreshape_core::model::skeleton::joint;
+    use bodyreshape_tests::host::interact::Pen;
+    let c = small();
+    let mut track = c.track.clone();
+    let frame = 3;
+    track.pins =
+        bodyreshape_core::eval::pins_from_truth(clip::model(), &track, frame, 0, &[joint::HEAD])
+            .unwrap();
+    let path = clip::temp_dir().join("reshape-overlay.track");
+    track.write(&path).unwrap();
+    let i = instance(c, Depth::F32, 4);
+    assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
+    let overlay = i.overlay().expect("Body Reshape has an overlay");
+    let (s, calls) = overlay.draw(frame as f64, 1.0);
+    assert_eq!(s, stat::OK, "{:?}", i.messages());
+    assert_eq!(calls.iter().filter(|d| d.primitive == 2).count(), 15);
+    // Outline segment ends lie on the silhouette's boundary: the four pixels around each
+    // lattice point are not all inside or all outside the actor's matte.
+    let mask = &c.mask[(frame - 1) as usize];
+    let inside = |x: i64, y: i64| {
+        x >= 0
+            && y >= 0
+            && (x as usize) < c.width
+            && (y as usize) < c.height
+            && mask[y as usize * c.width + x as usize] != 0
+    };
+    let outline: Vec<[f64; 2]> = calls
+        .iter()
+        .filter(|d| d.colour == [1.0, 1.0, 0.0, 1.0])
+        .flat_map(|d| d.points.clone())
+        .collect();
+    let on_edge = outline
+        .iter()
+        .filter(|p| {
+            let (x, y) = (p[0] as i64, c.height as i64 - p[1] as i64);
+            let n = [(x - 1, y - 1), (x, y - 1), (x - 1, y), (x, y)]
+                .iter()
+                .filter(|&&(a, b)| inside(a, b))
+                .count();
+            n > 0 && n < 4
+        })
+        .count();
+    println!(
+        "Body Reshape overlay: {} outline points, {on_edge} on the matte's boundary",
+        outline.len()
+    );
+    assert!(outline.len() > 100);
+    assert!(on_edge as f64 >= 0.95 * outline.len() as f64);
+    let pin = track.pins[0].image;
+    let at = [pin[0], c.height as f64 - pin[1]];
+    assert!(calls.iter().any(|d| d.colour == [0.2, 0.9, 1.0, 1.0]
+        && d.points
+            .iter()
+            .any(|p| (p[0] - at[0]).hypot(p[1] - at[1]) < 1e-9)));
+    assert_eq!(
+        overlay.pen(Pen::Down, frame as f64, at, 1.0),
+        stat::REPLY_DEFAULT
+    );
+    assert_eq!(
+        overlay.pen(Pen::Up, frame as f64, at, 1.0),
+        stat::REPLY_DEFAULT
+    );
+    // Outside the track there is nothing to draw.
+    let (s, calls) = overlay.draw(40.0, 1.0);
+    assert_eq!((s, calls.len()), (stat::OK, 0));
+}

@@ -30,8 +30,8 @@ fn general(c: &Clip, path: &Path) -> Instance {
     let i = track_plugin()
         .create(Context::General, Depth::U8, 3, c.rod(), false)
         .expect("createInstance");
-    let src = (0..FRAMES).map(|f| c.image(f, Depth::U8, 3)).collect();
-    let matte = (0..FRAMES).map(|f| c.image(f, Depth::U8, 1)).collect();
+    let src = (0..c.rgb.len()).map(|f| c.image(f, Depth::U8, 3)).collect();
+    let matte = (0..c.rgb.len()).map(|f| c.image(f, Depth::U8, 1)).collect();
     i.set_frames("Source", 1.0, 25.0, src);
     i.set_frames("Matte", 1.0, 25.0, matte);
     assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
@@ -79,6 +79,13 @@ fn describes_the_node_in_both_contexts() {
         ["OfxBitDepthByte", "OfxBitDepthShort", "OfxBitDepthFloat"]
     );
     assert_eq!(d.int("OfxImageEffectPropTemporalClipAccess", 0), Some(1));
+    assert!(
+        matches!(
+            d.get("OfxImageEffectPluginPropOverlayInteractV1", 0),
+            Some(bodyreshape_tests::host::Value::Ptr(p)) if p != 0
+        ),
+        "an overlay interact"
+    );
     assert_eq!(p.clip_names(Context::Filter), ["Source", "Output"]);
     assert_eq!(
         p.clip_names(Context::General),
@@ -111,6 +118,20 @@ fn describes_the_node_in_both_contexts() {
             Some("OfxParamTypePushButton")
         );
         assert_eq!(button.str("OfxPropLabel", 0).as_deref(), Some("Track"));
+        for (n, label) in [
+            ("trackForward", "Track Forward"),
+            ("trackBackward", "Track Backward"),
+            ("clearPins", "Clear Frame Pins"),
+        ] {
+            let b = p.param_props(ctx, n).unwrap();
+            assert_eq!(
+                b.str("OfxParamPropType", 0).as_deref(),
+                Some("OfxParamTypePushButton")
+            );
+            assert_eq!(b.str("OfxPropLabel", 0).as_deref(), Some(label));
+        }
+        let editing = p.param_props(ctx, "pinEditing").unwrap();
+        assert_eq!(editing.int("OfxParamPropDefault", 0), Some(1));
         let out = p.param_props(ctx, "output").unwrap();
         assert_eq!(out.strs("OfxParamPropChoiceOption"), ["Source", "Overlay"]);
         assert_eq!(out.int("OfxParamPropDefault", 0), Some(0));
@@ -278,6 +299,16 @@ fn bad_mattes_and_inputs_fail_with_a_message() {
         Some(&ProgressCall::End),
         "the progress bar is closed on failure"
     );
+    // Re-tracking needs a track file, and the current frame in the range.
+    assert_eq!(i.press("trackForward", 3.0), stat::FAILED);
+    let m = i.persistent_message().unwrap();
+    assert!(m.contains("press Track first"), "{m}");
+    assert_eq!(i.press("trackBackward", 7.0), stat::FAILED);
+    let m = i.persistent_message().unwrap();
+    assert!(
+        m.contains("current frame 7 is outside the tracked range 2–4"),
+        "{m}"
+    );
     // A range beyond the clip: the host has no image there.
     i.set_int("lastFrame", 40);
     assert_eq!(i.press("track", 1.0), stat::FAILED);
@@ -379,4 +410,225 @@ fn overlay_draws_the_model_only_near_the_body() {
         .persistent_message()
         .unwrap()
         .contains("/nonexistent/clip.track"));
+}
+
+/// Canonical coordinates (y up from the bottom) of track image point `p` of clip `c`.
+fn canonical(c: &Clip, p: [f64; 2]) -> [f64; 2] {
+    [p[0], c.height as f64 - p[1]]
+}
+
+/// A 12-frame 320×180 jog with noisy mattes whose automatic track gets a leg wrong at frame 5
+/// (18 px mean, 62 px worst joint error).
+fn jog() -> &'static Clip {
+    use bodyreshape_core::synth::{motion::Motion, SynthOptions};
+    static C: OnceLock<Clip> = OnceLock::new();
+    C.get_or_init(|| {
+        let opts = SynthOptions {
+            motion: Motion::Jog,
+            frames: 12,
+            width: 320,
+            height: 180,
+            mask_noise: 1.5,
+            ..SynthOptions::default()
+        };
+        clip::views("track-jog", &opts).swap_remove(0)
+    })
+}
+
+/// The viewer workflow: the overlay draws the tracked model; the user drags the model point
+/// at the worst-fitted joint of the worst frame to where that point truly is; the pen-up
+/// writes the pin into the track file, and Track Forward / Track Backward from that frame
+/// fit it and lower the frame's joint error, leaving the frames on the other side as they were.
+#[test]
+fn pins_dragged_in_the_viewer_fix_the_frame_when_retracking() {
+    use bodyreshape_core::model::skeleton::joint;
+    use bodyreshape_tests::host::interact::Pen;
+    let c = jog();
+    let model = clip::model();
+    let path = out_path("viewer-pins");
+    let i = general(c, &path);
+    assert_eq!(i.press("track", 1.0), stat::OK, "{:?}", i.messages());
+    let tracked = Track::read(&path, Some(model.hash())).unwrap();
+    let errors = iou(c, &tracked);
+    let worst = errors
+        .frames
+        .iter()
+        .max_by(|a, b| {
+            a.joint_mean_px
+                .unwrap()
+                .total_cmp(&b.joint_mean_px.unwrap())
+        })
+        .unwrap();
+    let (frame, before) = (worst.frame, worst.joint_mean_px.unwrap());
+    let cam = &tracked.views[0];
+    let fit = model.pose(&tracked.frame(frame).unwrap().pose, &tracked.shape);
+    let truth = model.pose(&c.track.frame(frame).unwrap().pose, &c.track.shape);
+    // Each track projects through its own camera (the tracker estimates its own).
+    let project = |p: [f64; 3]| {
+        let q = cam.project(p);
+        [q[0], q[1]]
+    };
+    let project_truth = |p: [f64; 3]| {
+        let q = c.track.views[0].project(p);
+        [q[0], q[1]]
+    };
+    let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let j = *joint::PIN_SET
+        .iter()
+        .max_by(|&&a, &&b| {
+            let e = |j: usize| dist(project(fit.joints[j]), project_truth(truth.joints[j]));
+            e(a).total_cmp(&e(b))
+        })
+        .unwrap();
+
+    let overlay = i.overlay().expect("Body Track has an overlay");
+    let time = frame as f64;
+    let (s, calls) = overlay.draw(time, 1.0);
+    assert_eq!(s, stat::OK, "{:?}", i.messages());
+    let lines: Vec<_> = calls.iter().filter(|d| d.primitive == 0).collect();
+    let loops = calls.iter().filter(|d| d.primitive == 2).count();
+    let points: usize = lines.iter().map(|d| d.points.len()).sum();
+    assert_eq!(loops, 15, "a marker per joint");
+    assert!(points > 200, "outline and bones: {points} points");
+    for p in lines.iter().flat_map(|d| &d.points) {
+        assert!(
+            (0.0..=c.width as f64).contains(&p[0]) && (0.0..=c.height as f64).contains(&p[1]),
+            "drawn off the frame: {p:?}"
+        );
+    }
+
+    // Pen down on the fitted joint grabs a visible model point near it; drag it to where that
+    // same point of the body is (the truth), release.
+    let down = canonical(c, project(fit.joints[j]));
+    assert_eq!(overlay.pen(Pen::Down, time, down, 1.0), stat::OK);
+    assert!(overlay.redraws() > 0, "the drag redraws");
+    assert!(
+        Track::read(&path, None).unwrap().pins.is_empty(),
+        "nothing is written before the pen is released"
+    );
+    let grabbed = |t: &Track| t.pins.iter().find(|p| p.frame == frame).cloned();
+    // The vertex the overlay grabs is not known before the pen-up; move halfway, then to the
+    // truth of the vertex nearest the pen among those it may grab (within the pick radius).
+    let mid = [down[0] + 3.0, down[1] + 3.0];
+    assert_eq!(overlay.pen(Pen::Motion, time, mid, 1.0), stat::OK);
+    let (s, calls) = overlay.draw(time, 1.0);
+    assert_eq!(s, stat::OK);
+    assert!(
+        calls
+            .iter()
+            .any(|d| d.colour == [1.0, 1.0, 1.0, 1.0]
+                && d.points.iter().any(|p| dist(*p, mid) < 1e-9)),
+        "the dragged pin is drawn at the pen"
+    );
+    assert_eq!(overlay.pen(Pen::Up, time, mid, 1.0), stat::OK);
+    let pin = grabbed(&Track::read(&path, None).unwrap()).expect("the pen-up pins the point");
+    let v = pin.vertex as usize;
+    let at_fit = project(fit.vertices[v].map(|x| x as f64));
+    assert!(
+        dist(canonical(c, at_fit), down) <= 8.0,
+        "the grabbed vertex projects near the pen: {at_fit:?} vs {down:?}"
+    );
+    assert!(dist(canonical(c, pin.image), mid) < 1e-9, "{:?}", pin.image);
+    // Pressing on the pin grabs it again; release it where the vertex truly is.
+    let target = canonical(c, project_truth(truth.vertices[v].map(|x| x as f64)));
+    assert_eq!(overlay.pen(Pen::Down, time, mid, 1.0), stat::OK);
+    assert_eq!(overlay.pen(Pen::Motion, time, target, 1.0), stat::OK);
+    assert_eq!(overlay.pen(Pen::Up, time, target, 1.0), stat::OK);
+    let pinned = Track::read(&path, None).unwrap();
+    assert_eq!(pinned.pins.len(), 1, "the pin moved, not a second one");
+    assert_eq!(pinned.pins[0].vertex as usize, v);
+    assert!(dist(canonical(c, pinned.pins[0].image), target) < 1e-9);
+    assert_eq!(pinned.frames, tracked.frames, "pinning leaves the poses");
+    let (_, calls) = overlay.draw(time, 1.0);
+    assert!(
+        calls.iter().any(|d| d.colour == [0.2, 0.9, 1.0, 1.0]
+            && d.points.iter().any(|p| dist(*p, target) < 1e-9)),
+        "the pin is drawn"
+    );
+    // Away from the body the pen is not the overlay's.
+    assert_eq!(
+        overlay.pen(Pen::Down, time, [2.0, 2.0], 1.0),
+        stat::REPLY_DEFAULT
+    );
+    assert_eq!(
+        overlay.pen(Pen::Up, time, [2.0, 2.0], 1.0),
+        stat::REPLY_DEFAULT
+    );
+    // The user pins every other joint that is visibly off (over 6 px) the same way: a click
+    // pins the model point under the pen where it is, a drag moves that pin to the truth.
+    let joint_error = |j: usize| dist(project(fit.joints[j]), project_truth(truth.joints[j]));
+    let others: Vec<usize> = joint::PIN_SET
+        .iter()
+        .copied()
+        .filter(|&o| o != j && joint_error(o) > 6.0)
+        .collect();
+    let mut others_pinned = Vec::new();
+    for &o in &others {
+        let down = canonical(c, project(fit.joints[o]));
+        let before = Track::read(&path, None).unwrap().pins;
+        // A press near a pin grabs that pin (the user would zoom in first).
+        if before
+            .iter()
+            .any(|p| dist(canonical(c, p.image), down) <= 10.0)
+        {
+            continue;
+        }
+        assert_eq!(overlay.pen(Pen::Down, time, down, 1.0), stat::OK);
+        assert_eq!(overlay.pen(Pen::Up, time, down, 1.0), stat::OK);
+        let t = Track::read(&path, None).unwrap();
+        assert_eq!(t.pins.len(), before.len() + 1, "a click adds a pin");
+        let pin = t.pins.last().unwrap();
+        let v = pin.vertex as usize;
+        let target = canonical(c, project_truth(truth.vertices[v].map(|x| x as f64)));
+        let at = canonical(c, pin.image);
+        assert_eq!(overlay.pen(Pen::Down, time, at, 1.0), stat::OK);
+        assert_eq!(overlay.pen(Pen::Up, time, target, 1.0), stat::OK);
+        others_pinned.push(o);
+    }
+    let pinned = Track::read(&path, None).unwrap();
+    assert_eq!(pinned.pins.len(), 1 + others_pinned.len());
+    let names: Vec<&str> = std::iter::once(j)
+        .chain(others_pinned.iter().copied())
+        .map(|j| bodyreshape_core::model::skeleton::JOINT_NAMES[j])
+        .collect();
+
+    let frame_error = |t: &Track| {
+        iou(c, t)
+            .frames
+            .iter()
+            .find(|e| e.frame == frame)
+            .unwrap()
+            .joint_mean_px
+            .unwrap()
+    };
+    let last = c.rgb.len() as i64;
+    for (button, kept) in [
+        ("trackForward", 1..frame),
+        ("trackBackward", frame + 1..last + 1),
+    ] {
+        pinned.write(&path).unwrap();
+        assert_eq!(
+            i.press(button, time),
+            stat::OK,
+            "{button}: {:?}",
+            i.messages()
+        );
+        let t = Track::read(&path, Some(model.hash())).unwrap();
+        let after = frame_error(&t);
+        println!(
+            "viewer pins ({names:?}) at frame {frame}, {button}: joint error {before:.2} px → \
+             {after:.2} px"
+        );
+        assert!(after < 0.4 * before, "{button}: {before} → {after} px");
+        assert_eq!(t.pins, pinned.pins, "{button} keeps the pins");
+        for f in kept {
+            assert_eq!(
+                t.frame(f),
+                tracked.frame(f),
+                "{button} left frame {f} as it was"
+            );
+        }
+    }
+    i.press("clearPins", time);
+    assert!(Track::read(&path, None).unwrap().pins.is_empty());
 }

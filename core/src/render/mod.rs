@@ -42,6 +42,42 @@ pub fn visibility(model: &BodyModel, pose: &Pose, shape: &[f64], camera: &Camera
     rasterize_view(camera, &project(camera, &posed.vertices), &model.triangles)
 }
 
+/// The model vertex a user points at image point `at` (pixels): of the triangles seen at the
+/// pixels within `radius` of it, the corner whose projection is nearest `at`, if within
+/// `radius`. Only the visible surface counts, so a point on the far side is never picked.
+pub fn pick_vertex(
+    model: &BodyModel,
+    pose: &Pose,
+    shape: &[f64],
+    camera: &Camera,
+    at: [f64; 2],
+    radius: f64,
+) -> Option<u32> {
+    let posed = model.pose(pose, shape);
+    let uvz = project(camera, &posed.vertices);
+    let vis = rasterize_view(camera, &uvz, &model.triangles);
+    let [w, h] = camera.image_size().map(|v| v as i64);
+    let r = radius.max(0.0).ceil() as i64;
+    let (cx, cy) = (at[0].floor() as i64, at[1].floor() as i64);
+    let mut best: Option<(f64, u32)> = None;
+    for y in (cy - r).max(0)..=(cy + r).min(h - 1) {
+        for x in (cx - r).max(0)..=(cx + r).min(w - 1) {
+            let t = vis.triangle((y * w + x) as usize);
+            if t == NO_TRIANGLE {
+                continue;
+            }
+            for &v in &model.triangles[t as usize] {
+                let p = uvz[v as usize];
+                let d = (p[0] - at[0]).hypot(p[1] - at[1]);
+                if d <= radius && best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, v));
+                }
+            }
+        }
+    }
+    best.map(|(_, v)| v)
+}
+
 /// Binary silhouette (0 / 255 per pixel, rows top to bottom).
 pub fn silhouette(model: &BodyModel, pose: &Pose, shape: &[f64], camera: &Camera) -> Vec<u8> {
     visibility(model, pose, shape, camera).mask()

@@ -10,6 +10,7 @@ pub mod init;
 pub mod kinematics;
 pub mod klt;
 pub mod mask;
+pub mod retrack;
 pub mod silhouette;
 pub mod smooth;
 
@@ -73,13 +74,19 @@ pub enum TrackerError {
         view: usize,
         why: String,
     },
+    /// A re-track ([`retrack::retrack`]) cannot start.
+    Retrack {
+        why: String,
+    },
 }
 
 impl TrackerError {
     /// The error of a single-view check, as view `view` of a multi-view clip.
     fn in_view(self, view: usize) -> TrackerError {
         match self {
-            TrackerError::BadView { .. } | TrackerError::BadPin { .. } => self,
+            TrackerError::BadView { .. }
+            | TrackerError::BadPin { .. }
+            | TrackerError::Retrack { .. } => self,
             other => TrackerError::BadView {
                 view,
                 why: other.to_string(),
@@ -104,6 +111,7 @@ impl std::fmt::Display for TrackerError {
             TrackerError::Aborted => write!(f, "tracking was aborted"),
             TrackerError::BadPin { index, why } => write!(f, "pin {index}: {why}"),
             TrackerError::BadView { view, why } => write!(f, "view {view}: {why}"),
+            TrackerError::Retrack { why } => write!(f, "cannot re-track: {why}"),
         }
     }
 }
@@ -139,6 +147,9 @@ struct Clip<'a> {
     views: Vec<View<'a>>,
     splits: Vec<silhouette::ChainSplit>,
     opts: &'a TrackOptions,
+    /// The first frame of a pass is held near its start pose by the smoothness prior, as
+    /// later frames are near their prediction: a re-track starts from a tracked pose.
+    anchor_first: bool,
 }
 
 struct FrameFit {
@@ -269,6 +280,20 @@ impl Clip<'_> {
             .sum()
     }
 
+    /// Every view's target at frame t; `anchor` holds the pose near it (smoothness prior).
+    fn targets<'b>(
+        &'b self,
+        t: usize,
+        obs: &'b [Vec<SurfaceObs>],
+        anchor: Option<&'b Pose>,
+    ) -> Vec<FrameTarget<'b>> {
+        self.views
+            .iter()
+            .zip(obs)
+            .map(|(view, o)| view.target(t, o, anchor))
+            .collect()
+    }
+
     /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
     /// `prev`: the previous frame's model views, when there are some; `start` is then the pose
     /// predicted for this frame and anchors the smoothness prior.
@@ -289,14 +314,47 @@ impl Clip<'_> {
                     .unwrap_or_default()
             })
             .collect();
-        let targets: Vec<FrameTarget> = self
-            .views
-            .iter()
-            .zip(&obs)
-            .map(|(view, o)| view.target(t, o, prev.map(|_| start)))
-            .collect();
+        let anchored = prev.is_some() || (t == 0 && self.anchor_first);
+        let targets = self.targets(t, &obs, anchored.then_some(start));
+        let rest = self.model.rest_shape(shape);
+        let score = |p: &Pose| self.global_score(&rest, p, t, &obs, None);
         let t0 = Instant::now();
         let mut r = fit::fit(self.model, shape, start, &targets, &self.opts.fit, false);
+        // The user pins a frame typically where the track had a limb pair crossed over: pins
+        // pulling one limb of a crossed pair drag the body rather than swap the pair, so a
+        // pinned pair's swap is fitted from the start too, and the pins (in the score) choose.
+        let pinned = |c: usize| {
+            let pair = [Some(c), global::CHAINS[c].mirror];
+            self.views.iter().flat_map(|v| &v.pins[t]).any(|o| {
+                let tri = self.model.triangles[o.triangle as usize];
+                pair.iter()
+                    .flatten()
+                    .any(|&k| tri.iter().any(|&v| self.splits[k].moves(v)))
+            })
+        };
+        let pairs: Vec<usize> = (0..global::CHAINS.len())
+            .filter(|&c| global::CHAINS[c].mirror > Some(c) && pinned(c))
+            .collect();
+        if !pairs.is_empty() {
+            let mut best = score(&r.pose);
+            for c in pairs {
+                let Some(p) = global::swapped(start, c) else {
+                    continue;
+                };
+                let alt = fit::fit(
+                    self.model,
+                    shape,
+                    &p,
+                    &self.targets(t, &obs, anchored.then_some(&p)),
+                    &self.opts.fit,
+                    false,
+                );
+                let x = score(&alt.pose);
+                if x < best {
+                    (r, best) = (alt, x);
+                }
+            }
+        }
         timings.local += t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         // Each chain's contour error, averaged over the views.
@@ -308,13 +366,12 @@ impl Clip<'_> {
         errors
             .iter_mut()
             .for_each(|e| *e /= self.views.len() as f64);
-        let rest = self.model.rest_shape(shape);
-        let score = |p: &Pose| self.global_score(&rest, p, t, &obs, None);
         // Limbs do not swap between frames: a swap must win clearly.
         let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
         let margin = self.opts.swap_margin * area as f64;
-        // A swap is told apart by the features, or by the silhouettes of several views (a
-        // leg crossing in front of the other looks the same as behind it only from one side).
+        // A swap is told apart by the features, the silhouettes of several views (a leg
+        // crossing in front of the other looks the same as behind it only from one side), or
+        // pins on the pair.
         let can_tell_swaps = self.views.len() > 1 || obs.iter().any(|o| !o.is_empty());
         let mut pose = r.pose;
         let mut best = score(&pose);
@@ -331,7 +388,7 @@ impl Clip<'_> {
                 global::search_chain(&pose, c, self.opts.particles, t as u64, margin, &score)
             } else {
                 match global::swapped(&pose, c) {
-                    Some(p) if can_tell_swaps => {
+                    Some(p) if can_tell_swaps || pinned(c) => {
                         let x = score(&p) + margin;
                         (p, x)
                     }
@@ -426,6 +483,27 @@ impl Clip<'_> {
         }
         progress(stage, n, n);
         Ok(out)
+    }
+
+    /// The track file's record of fit `f` of frame `t`, numbered `frame`.
+    fn frame_track(&self, t: usize, f: &FrameFit, frame: i64) -> FrameTrack {
+        FrameTrack {
+            frame,
+            pose: f.pose,
+            views: self
+                .views
+                .iter()
+                .zip(&f.views)
+                .map(|(v, mv)| {
+                    let matte: Vec<u8> = v.mattes[t].inside.iter().map(|&b| b as u8).collect();
+                    let iou = render::iou(&mv.vis.mask(), &matte);
+                    ViewFit {
+                        fit_error: f.error,
+                        confident: f.error < 3.0 && iou > 0.85,
+                    }
+                })
+                .collect(),
+        }
     }
 
     /// Shape and pose together on keyframes (block coordinate descent: poses, then a
@@ -747,6 +825,7 @@ fn run(
         views,
         splits: silhouette::splits(model),
         opts,
+        anchor_first: false,
     };
     // The best few facing directions, each fitted locally and globally; the lowest XOR wins.
     // Calibrated views first refit every candidate locally and keep the best few of those.
@@ -783,23 +862,7 @@ fn run(
     track.frames = fits
         .iter()
         .enumerate()
-        .map(|(t, f)| FrameTrack {
-            frame: first_frame + t as i64,
-            pose: f.pose,
-            views: clip
-                .views
-                .iter()
-                .zip(&f.views)
-                .map(|(v, mv)| {
-                    let matte: Vec<u8> = v.mattes[t].inside.iter().map(|&b| b as u8).collect();
-                    let iou = render::iou(&mv.vis.mask(), &matte);
-                    ViewFit {
-                        fit_error: f.error,
-                        confident: f.error < 3.0 && iou > 0.85,
-                    }
-                })
-                .collect(),
-        })
+        .map(|(t, f)| clip.frame_track(t, f, first_frame + t as i64))
         .collect();
     Ok((track, timings))
 }

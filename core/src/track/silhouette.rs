@@ -66,6 +66,13 @@ pub struct ChainSplit {
     fixed: Part,
 }
 
+impl ChainSplit {
+    /// Whether the chain's joints move vertex `v`.
+    pub fn moves(&self, v: u32) -> bool {
+        self.moved_vertices.binary_search(&v).is_ok()
+    }
+}
+
 /// The split of every chain of [`CHAINS`] (once per model).
 pub fn splits(model: &BodyModel) -> Vec<ChainSplit> {
     CHAINS

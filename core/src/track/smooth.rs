@@ -19,14 +19,29 @@ pub const DEFAULT_SMOOTHING: f64 = 1.0;
 
 /// Smooth the poses of `track` with a Gaussian of `sigma` frames (0 leaves them as they are).
 pub fn smooth_track(track: &mut Track, sigma: f64) {
+    smooth_frames(track, i64::MIN..=i64::MAX, sigma);
+}
+
+/// Smooth the poses of the frames of `track` in `range` (a re-tracked part), from those
+/// frames only; the others keep theirs.
+pub fn smooth_frames(track: &mut Track, range: std::ops::RangeInclusive<i64>, sigma: f64) {
     if sigma.is_nan() || sigma <= 0.0 {
         return;
     }
+    let n = track.frames.len();
+    let inside: Vec<bool> = track
+        .frames
+        .iter()
+        .map(|f| range.contains(&f.frame))
+        .collect();
     let mut start = 0;
-    while start < track.frames.len() {
+    while start < n {
+        if !inside[start] {
+            start += 1;
+            continue;
+        }
         let mut end = start + 1;
-        while end < track.frames.len() && track.frames[end].frame == track.frames[end - 1].frame + 1
-        {
+        while end < n && inside[end] && track.frames[end].frame == track.frames[end - 1].frame + 1 {
             end += 1;
         }
         let poses: Vec<Pose> = track.frames[start..end].iter().map(|f| f.pose).collect();

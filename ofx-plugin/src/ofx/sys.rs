@@ -1,5 +1,5 @@
-//! The only `unsafe` code of the plugin: the host pointer and its suites, raw handles, and
-//! the `extern "C"` entry points. Everything here presents a safe interface; the invariants
+//! The only `unsafe` code of the plugin (with its [`interact`] part): the host pointer and its
+//! suites, raw handles, and the `extern "C"` entry points. Everything here presents a safe interface; the invariants
 //! it relies on are the OFX API's (handles valid for the duration of an action, suites valid
 //! while the binary is loaded, image data valid until the image is released).
 
@@ -55,6 +55,8 @@ struct Suites {
     progress2: *const ofx::OfxProgressSuiteV2,
     thread: *const ofx::OfxMultiThreadSuiteV1,
     memory: *const ofx::OfxMemorySuiteV1,
+    interact: *const ofx::OfxInteractSuiteV1,
+    draw: *const ofx::OfxDrawSuiteV1,
 }
 
 // SAFETY: suites are immutable function tables, valid while the binary is loaded, and the
@@ -110,6 +112,8 @@ pub fn load_suites() -> Result<()> {
         progress2: get(ofx::kOfxProgressSuite, 2).cast(),
         thread: get(ofx::kOfxMultiThreadSuite, 1).cast(),
         memory: get(ofx::kOfxMemorySuite, 1).cast(),
+        interact: get(ofx::kOfxInteractSuite, 1).cast(),
+        draw: get(ofx::kOfxDrawSuite, 1).cast(),
     };
     *SUITES.lock().unwrap_or_else(|e| e.into_inner()) = Some(s);
     Ok(())
@@ -128,6 +132,8 @@ macro_rules! call {
         unsafe { f($($a),*) }
     }};
 }
+
+pub mod interact;
 
 fn prop_suite() -> Result<&'static ofx::OfxPropertySuiteV1> {
     // SAFETY: non-null (checked at load), immutable and valid while loaded.
@@ -860,14 +866,7 @@ impl Param {
 
 /// What a plugin's instance pointer (kOfxPropInstanceData) holds.
 pub fn set_instance_data<T: Send + Sync + 'static>(effect: Effect, data: T) -> Result<()> {
-    let ptr = Box::into_raw(Box::new(data));
-    effect
-        .props()?
-        .set_ptr(ofx::kOfxPropInstanceData, ptr.cast())
-        .inspect_err(|_| {
-            // SAFETY: the box was just leaked and never shared.
-            drop(unsafe { Box::from_raw(ptr) });
-        })
+    set_data(effect.props()?, data)
 }
 
 /// Run `f` on the instance data set by [`set_instance_data`] with the same `T`.
@@ -875,25 +874,46 @@ pub fn with_instance_data<T: Send + Sync + 'static, R>(
     effect: Effect,
     f: impl FnOnce(&T) -> Result<R>,
 ) -> Result<R> {
-    let p = effect.props()?.get_ptr(ofx::kOfxPropInstanceData)?;
+    with_data(effect.props()?, f)
+}
+
+/// destroyInstance: free the instance data.
+pub fn take_instance_data<T: Send + Sync + 'static>(effect: Effect) -> Result<()> {
+    take_data::<T>(effect.props()?)
+}
+
+/// Box `data` into the kOfxPropInstanceData of `props` (an effect's or an interact's).
+fn set_data<T: Send + Sync + 'static>(props: PropSet, data: T) -> Result<()> {
+    let ptr = Box::into_raw(Box::new(data));
+    props
+        .set_ptr(ofx::kOfxPropInstanceData, ptr.cast())
+        .inspect_err(|_| {
+            // SAFETY: the box was just leaked and never shared.
+            drop(unsafe { Box::from_raw(ptr) });
+        })
+}
+
+fn with_data<T: Send + Sync + 'static, R>(
+    props: PropSet,
+    f: impl FnOnce(&T) -> Result<R>,
+) -> Result<R> {
+    let p = props.get_ptr(ofx::kOfxPropInstanceData)?;
     if p.is_null() {
         return Err(Error::Msg(
             "instance has no data (createInstance failed?)".into(),
         ));
     }
-    // SAFETY: set by `set_instance_data::<T>` for this plugin's instances and freed only by
-    // `take_instance_data` in destroyInstance, which the host never runs concurrently with
-    // other actions on the instance.
+    // SAFETY: set by `set_data::<T>` for this plugin's instances and freed only by
+    // `take_data` in destroyInstance, which the host never runs concurrently with other
+    // actions on the instance.
     f(unsafe { &*p.cast::<T>() })
 }
 
-/// destroyInstance: free the instance data.
-pub fn take_instance_data<T: Send + Sync + 'static>(effect: Effect) -> Result<()> {
-    let props = effect.props()?;
+fn take_data<T: Send + Sync + 'static>(props: PropSet) -> Result<()> {
     let p = props.get_ptr(ofx::kOfxPropInstanceData)?;
     if !p.is_null() {
         props.set_ptr(ofx::kOfxPropInstanceData, std::ptr::null_mut())?;
-        // SAFETY: see `with_instance_data`; the pointer is cleared so it is freed once.
+        // SAFETY: see `with_data`; the pointer is cleared so it is freed once.
         drop(unsafe { Box::from_raw(p.cast::<T>()) });
     }
     Ok(())
@@ -972,15 +992,20 @@ unsafe extern "C" fn main_entry<N: Node>(
         Ok(Ok(s)) => s,
         Ok(Err(Error::Status(_, s))) if s == stat::REPLY_DEFAULT => s,
         Ok(Err(e)) => report(format!("{}: {e}", N::LABEL)),
-        Err(p) => {
-            let what = p
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| p.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown".into());
-            report(format!("{}: internal error ({what})", N::LABEL))
-        }
+        Err(p) => report(format!(
+            "{}: internal error ({})",
+            N::LABEL,
+            panic_text(&*p)
+        )),
     }
+}
+
+/// The message of a caught panic.
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown".into())
 }
 
 /// Define `OfxGetNumberOfPlugins` and `OfxGetPlugin` over a list of [`PluginRecord`]s.

@@ -5,6 +5,7 @@
 
 use crate::ofx::{self, Progress};
 use bodyreshape_core::model::BodyModel;
+use bodyreshape_core::track::retrack::{retrack, Direction};
 use bodyreshape_core::track::{self, image::Gray, mask::Mask, TrackOptions, TrackerError};
 use bodyreshape_core::trackfile::Track;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -14,9 +15,11 @@ use std::time::Duration;
 /// How often the progress bar is updated (and the abort button read).
 const POLL: Duration = Duration::from_millis(100);
 
-/// Share (start, length) of the tracker's run per stage of `core::track::track`.
-fn stage_span(stage: &str) -> Option<(f64, f64)> {
+/// Share (start, length) of the tracker's run per stage of `core::track::track`; a re-track
+/// has only the frames stage.
+fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
     match stage {
+        "frames" if retrack => Some((0.0, 1.0)),
         "features" => Some((0.0, 0.1)),
         "initial pass" => Some((0.1, 0.35)),
         "keyframes" => Some((0.45, 0.2)),
@@ -25,7 +28,8 @@ fn stage_span(stage: &str) -> Option<(f64, f64)> {
     }
 }
 
-/// The clip tracked by `core::track::track`; the bar goes from `start` to 1.
+/// The clip tracked by `core::track::track`, or re-tracked from a track by
+/// `core::track::retrack`; the bar goes from `start` to 1.
 pub struct Run<'a> {
     pub model: &'a BodyModel,
     pub frames: &'a [Gray],
@@ -33,6 +37,8 @@ pub struct Run<'a> {
     pub first_frame: i64,
     pub frame_rate: f64,
     pub options: TrackOptions,
+    /// Re-track this track in this direction (`frames` in clip order, from the start frame).
+    pub retrack: Option<(&'a Track, Direction)>,
 }
 
 impl Run<'_> {
@@ -49,7 +55,7 @@ impl Run<'_> {
         let done = AtomicU64::new(0);
         let stop = AtomicBool::new(false);
         let progress = |stage: &str, d: usize, n: usize| {
-            if let Some((s, len)) = stage_span(stage) {
+            if let Some((s, len)) = stage_span(stage, self.retrack.is_some()) {
                 let f = s + len * d as f64 / n.max(1) as f64;
                 done.fetch_max(f.to_bits(), Ordering::Relaxed);
             }
@@ -58,8 +64,8 @@ impl Run<'_> {
         let (tx, rx) = mpsc::channel();
         std::thread::scope(|scope| {
             let worker = scope.spawn(move || {
-                let r = pool.install(|| {
-                    track::track(
+                let r = pool.install(|| match self.retrack {
+                    None => track::track(
                         self.model,
                         self.frames,
                         self.mattes,
@@ -67,7 +73,17 @@ impl Run<'_> {
                         self.frame_rate,
                         &self.options,
                         &progress,
-                    )
+                    ),
+                    Some((old, direction)) => retrack(
+                        self.model,
+                        old,
+                        self.frames,
+                        self.mattes,
+                        self.first_frame,
+                        direction,
+                        &self.options,
+                        &progress,
+                    ),
                 });
                 let _ = tx.send(r.map(|(t, _)| t));
             });
@@ -111,11 +127,12 @@ mod tests {
     fn stages_tile_the_bar_in_tracker_order() {
         let mut end = 0.0;
         for stage in ["features", "initial pass", "keyframes", "frames"] {
-            let (start, len) = stage_span(stage).unwrap();
+            let (start, len) = stage_span(stage, false).unwrap();
             assert!((start - end).abs() < 1e-12 && len > 0.0, "{stage}");
             end = start + len;
         }
         assert!((end - 1.0).abs() < 1e-12);
-        assert_eq!(stage_span("unknown"), None);
+        assert_eq!(stage_span("unknown", false), None);
+        assert_eq!(stage_span("frames", true), Some((0.0, 1.0)));
     }
 }

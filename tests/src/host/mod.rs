@@ -3,7 +3,9 @@
 //! describe, describeInContext, createInstance, clip preferences, regions, isIdentity,
 //! render, begin/instanceChanged/end, destroyInstance). Clips serve the render's images and,
 //! to plugins with temporal clip access, their frames at any time; the progress,
-//! multithread and memory suites ([`suites`]) record what the plugin asks of them.
+//! multithread and memory suites ([`suites`]) record what the plugin asks of them, and
+//! overlay interacts ([`interact`]) get draw and pen actions and draw through a recording
+//! Draw Suite.
 //!
 //! The parameter suite's `paramGetValue*` and the message suites' functions are C-variadic;
 //! stable Rust cannot define variadic functions, so the host defines them with the fixed
@@ -11,6 +13,7 @@
 //! (the only platform the bundle is built for) variadic and fixed arguments use the same
 //! registers, so this is exact for pointer and double arguments.
 
+pub mod interact;
 pub mod props;
 pub mod suites;
 
@@ -635,6 +638,10 @@ unsafe extern "C" fn fetch_suite(
             (&suites::MULTI_THREAD as *const ofx::OfxMultiThreadSuiteV1).cast()
         }
         ("OfxMemorySuite", 1) => (&suites::MEMORY as *const ofx::OfxMemorySuiteV1).cast(),
+        ("OfxInteractSuite", 1) => {
+            (&interact::INTERACT_SUITE as *const ofx::OfxInteractSuiteV1).cast()
+        }
+        ("OfxDrawSuite", 1) => (&interact::DRAW_SUITE as *const ofx::OfxDrawSuiteV1).cast(),
         _ => std::ptr::null(),
     }
 }
