@@ -755,3 +755,64 @@ fn overlay_draws_the_track_and_its_pins_read_only() {
     let (s, calls) = overlay.draw(40.0, 1.0);
     assert_eq!((s, calls.len()), (stat::OK, 0));
 }
+
+/// Without the Draw Suite the overlay draws with OpenGL in the host's current context (here an
+/// offscreen Mesa one, as Natron gives): the outline's pixels lie along the actor's silhouette
+/// and the pin's cross is drawn at the pin.
+#[test]
+fn overlay_draws_with_opengl_where_the_host_has_no_draw_suite() {
+    use bodyreshape_core::model::skeleton::joint;
+    use bodyreshape_tests::host::gl::GlContext;
+    let c = small();
+    let gl = match GlContext::new(c.width, c.height) {
+        Ok(gl) => gl,
+        Err(e) if std::env::var_os("BODYRESHAPE_REQUIRE_GL").is_none() => {
+            println!("skipped: no offscreen OpenGL ({e})");
+            return;
+        }
+        Err(e) => panic!("no offscreen OpenGL: {e}"),
+    };
+    let mut track = c.track.clone();
+    let frame = 4;
+    track.pins =
+        bodyreshape_core::eval::pins_from_truth(clip::model(), &track, frame, 0, &[joint::HEAD])
+            .unwrap();
+    let path = clip::temp_dir().join("reshape-overlay-gl.track");
+    track.write(&path).unwrap();
+    let i = instance(c, Depth::F32, 4);
+    assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
+    let overlay = i.overlay().unwrap();
+    assert_eq!(overlay.draw_gl(frame as f64, 1.0), stat::OK, "{:?}", i.messages());
+    let px = gl.pixels().unwrap();
+    // Canonical y is up; the matte's rows go down.
+    let mask = &c.mask[(frame - 1) as usize];
+    let inside = |x: i64, y: i64| {
+        x >= 0
+            && y >= 0
+            && (x as usize) < c.width
+            && (y as usize) < c.height
+            && mask[y as usize * c.width + x as usize] != 0
+    };
+    let (mut yellow, mut near, mut cyan_at_pin) = (0, 0, 0);
+    let pin = track.pins[0].image;
+    for gy in 0..c.height {
+        for x in 0..c.width {
+            let p = &px[(gy * c.width + x) * 4..][..4];
+            let y = (c.height - 1 - gy) as i64;
+            if p[0] > 200 && p[1] > 200 && p[2] < 60 {
+                yellow += 1;
+                let edge = (-1..=1).any(|dy| (-1..=1).any(|dx| inside(x as i64 + dx, y + dy)))
+                    && (-1..=1).any(|dy| (-1..=1).any(|dx| !inside(x as i64 + dx, y + dy)));
+                near += edge as usize;
+            }
+            let d = (x as f64 + 0.5 - pin[0]).hypot(y as f64 + 0.5 - pin[1]);
+            if p[0] < 100 && p[1] > 180 && p[2] > 200 && d <= 7.0 {
+                cyan_at_pin += 1;
+            }
+        }
+    }
+    println!("OpenGL overlay: {yellow} outline pixels, {near} on the silhouette's edge, {cyan_at_pin} pin pixels");
+    assert!(yellow > 100, "{yellow} outline pixels");
+    assert!(near as f64 >= 0.9 * yellow as f64, "{near} of {yellow} on the edge");
+    assert!(cyan_at_pin >= 8, "{cyan_at_pin} pin pixels");
+}

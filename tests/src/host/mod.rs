@@ -13,6 +13,7 @@
 //! (the only platform the bundle is built for) variadic and fixed arguments use the same
 //! registers, so this is exact for pointer and double arguments.
 
+pub mod gl;
 pub mod interact;
 pub mod props;
 pub mod suites;
