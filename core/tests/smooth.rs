@@ -124,3 +124,23 @@ fn smoothing_removes_fitting_jitter_without_raising_the_joint_error() {
     println!("mean 2D joint error: noisy {a:.2} px → smoothed {b:.2} px");
     assert!(b <= a, "smoothing raised the joint error {a} → {b}");
 }
+
+#[test]
+fn a_blend_takes_the_short_arc_of_the_root_rotation() {
+    use bodyreshape_core::track::smooth::blend;
+    let (mut a, mut b) = (Pose::standing(), Pose::standing());
+    let knee = Pose::dof("l_knee").unwrap();
+    (a.0[0], b.0[0], a.0[knee], b.0[knee]) = (0.0, 1.0, 0.2, 0.6);
+    // Facing 170° and −170° about y: 20° apart across ±π, not 340°.
+    let deg = std::f64::consts::PI / 180.0;
+    (a.0[4], b.0[4]) = (170.0 * deg, -170.0 * deg);
+    assert_eq!(blend(&a, &b, 0.0).0, a.0);
+    let half = blend(&a, &b, 0.5);
+    assert!((half.0[0] - 0.5).abs() < 1e-12 && (half.0[knee] - 0.4).abs() < 1e-12);
+    let facing = root_quat(&half).angle_to(&UnitQuaternion::from_scaled_axis(
+        Vector3::new(0.0, 180.0 * deg, 0.0),
+    ));
+    assert!(facing < 1e-9, "{facing}");
+    let end = blend(&a, &b, 1.0);
+    assert!(root_quat(&end).angle_to(&root_quat(&b)) < 1e-9);
+}

@@ -229,10 +229,26 @@ fn retracking_replaces_one_side_of_the_start_frame_only() {
     )
     .unwrap();
     assert_eq!(b.frames[4..], t.frames[4..]);
+    // Between frames 2 and 5: frames 1 and 6 keep theirs.
+    let (m2, _) = retrack(
+        m,
+        &t,
+        &frames[1..5],
+        &mattes[1..5],
+        2,
+        Direction::Between,
+        &o,
+        &go,
+    )
+    .unwrap();
+    assert_eq!(
+        (m2.frames[0].clone(), m2.frames[5].clone()),
+        (t.frames[0].clone(), t.frames[5].clone())
+    );
     // The re-tracked frames stay on the body: their joints project within a few pixels of
     // the first track's (the body is 60 px tall here).
     let cam = &t.views[0];
-    for r in [&f, &b] {
+    for r in [&f, &b, &m2] {
         for (a, b) in r.frames.iter().zip(&t.frames) {
             let (ja, jb) = (
                 m.pose(&a.pose, &t.shape).joints,

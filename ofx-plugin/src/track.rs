@@ -61,6 +61,7 @@ const SMOOTHING: &str = "smoothing";
 const TRACK: &str = "track";
 const TRACK_FORWARD: &str = "trackForward";
 const TRACK_BACKWARD: &str = "trackBackward";
+const TRACK_BETWEEN: &str = "trackBetween";
 const PIN_EDITING: &str = "pinEditing";
 const CLEAR_PINS: &str = "clearPins";
 const OUTPUT: &str = "output";
@@ -205,6 +206,13 @@ filter), so the reshape does not jitter with per-frame fitting noise. 0 is off."
         "Re-track from the current frame back to the start of the range with the track file's \
          body shape and pins. Later frames keep their poses.",
     )?;
+    ofx::define_button(
+        &params,
+        TRACK_BETWEEN,
+        "Track Between Pins",
+        "Re-track the frames between the pinned frames around the current one (or the range's \
+         ends) from both ends, blending the two runs, with the track file's body shape and pins.",
+    )?;
     ofx::define_bool(
         &params,
         PIN_EDITING,
@@ -339,6 +347,7 @@ impl Instance {
             TRACK => Some(None),
             TRACK_FORWARD => Some(Some(Direction::Forward)),
             TRACK_BACKWARD => Some(Some(Direction::Backward)),
+            TRACK_BETWEEN => Some(Some(Direction::Between)),
             _ => None,
         };
         if let Some(direction) = direction {
@@ -427,7 +436,8 @@ impl Instance {
 
     /// The Track button (`direction` None): fetch the frames, track, write the file
     /// atomically. Track Forward / Backward: re-track the file's track from the current frame
-    /// to the range's end or start, with the file's pins; the other frames keep their poses.
+    /// to the range's end or start, with the file's pins; Track Between Pins: between the pinned
+    /// frames around the current one, from both ends. The other frames keep their poses.
     /// Errors leave the previous file untouched; so does a cancel, which the user is told about.
     fn track_clip(
         &self,
@@ -454,12 +464,18 @@ impl Instance {
                 d,
             )),
         };
-        let (first, last, label) = match direction {
-            None => (first, last, format!("Body Track: frames {first}–{last}")),
-            Some(Direction::Forward) => (from, last, format!("Body Track: frames {from} → {last}")),
-            Some(Direction::Backward) => {
+        let (first, last, label) = match (direction, &old) {
+            (Some(Direction::Forward), _) => {
+                (from, last, format!("Body Track: frames {from} → {last}"))
+            }
+            (Some(Direction::Backward), _) => {
                 (first, from, format!("Body Track: frames {from} → {first}"))
             }
+            (Some(Direction::Between), Some((t, _))) => {
+                let (a, b) = between_pins(t, (first, last), from);
+                (a, b, format!("Body Track: frames {a} ↔ {b}"))
+            }
+            _ => (first, last, format!("Body Track: frames {first}–{last}")),
         };
         let bar = effect.progress(&label);
         let cancelled = || {
@@ -528,6 +544,16 @@ impl Instance {
     }
 }
 
+/// The frames Track Between Pins re-tracks around frame `at` of `range`: from the latest
+/// pinned frame at or before it (else the range's start) to the earliest pinned frame after
+/// that (else the range's end).
+fn between_pins(track: &Track, (first, last): (i64, i64), at: i64) -> (i64, i64) {
+    let pinned = |f: i64| track.pins.iter().any(|p| p.frame == f && p.view == 0);
+    let a = (first..=at).rev().find(|&f| pinned(f)).unwrap_or(first);
+    let b = (a + 1..=last).find(|&f| pinned(f)).unwrap_or(last);
+    (a, b)
+}
+
 /// A tracker error with clip frame numbers (the tracker counts from 0).
 fn tracker_error(e: &TrackerError, first: i64) -> String {
     match e {
@@ -584,6 +610,23 @@ fn draw<T: Sample>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn between_pins_spans_the_pinned_frames_around_the_current_one() {
+        let mut t = Track::new("m", Vec::new(), Vec::new(), 25.0);
+        for frame in [10, 20] {
+            t.pins.push(Pin {
+                frame,
+                view: 0,
+                vertex: 0,
+                image: [0.0; 2],
+            });
+        }
+        assert_eq!(between_pins(&t, (1, 30), 15), (10, 20));
+        assert_eq!(between_pins(&t, (1, 30), 10), (10, 20));
+        assert_eq!(between_pins(&t, (1, 30), 5), (1, 10));
+        assert_eq!(between_pins(&t, (1, 30), 25), (20, 30));
+    }
 
     #[test]
     fn tracker_errors_name_clip_frames() {

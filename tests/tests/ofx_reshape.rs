@@ -782,7 +782,12 @@ fn overlay_draws_with_opengl_where_the_host_has_no_draw_suite() {
     let i = instance(c, Depth::F32, 4);
     assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
     let overlay = i.overlay().unwrap();
-    assert_eq!(overlay.draw_gl(frame as f64, 1.0), stat::OK, "{:?}", i.messages());
+    assert_eq!(
+        overlay.draw_gl(frame as f64, 1.0),
+        stat::OK,
+        "{:?}",
+        i.messages()
+    );
     let px = gl.pixels().unwrap();
     // Canonical y is up; the matte's rows go down.
     let mask = &c.mask[(frame - 1) as usize];
@@ -813,6 +818,9 @@ fn overlay_draws_with_opengl_where_the_host_has_no_draw_suite() {
     }
     println!("OpenGL overlay: {yellow} outline pixels, {near} on the silhouette's edge, {cyan_at_pin} pin pixels");
     assert!(yellow > 100, "{yellow} outline pixels");
-    assert!(near as f64 >= 0.9 * yellow as f64, "{near} of {yellow} on the edge");
+    assert!(
+        near as f64 >= 0.9 * yellow as f64,
+        "{near} of {yellow} on the edge"
+    );
     assert!(cyan_at_pin >= 8, "{cyan_at_pin} pin pixels");
 }

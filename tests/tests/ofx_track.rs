@@ -121,6 +121,7 @@ fn describes_the_node_in_both_contexts() {
         for (n, label) in [
             ("trackForward", "Track Forward"),
             ("trackBackward", "Track Backward"),
+            ("trackBetween", "Track Between Pins"),
             ("clearPins", "Clear Frame Pins"),
         ] {
             let b = p.param_props(ctx, n).unwrap();
@@ -602,9 +603,11 @@ fn pins_dragged_in_the_viewer_fix_the_frame_when_retracking() {
             .unwrap()
     };
     let last = c.rgb.len() as i64;
+    // Between Pins from the pinned frame runs to the range's end from both ends.
     for (button, kept) in [
         ("trackForward", 1..frame),
         ("trackBackward", frame + 1..last + 1),
+        ("trackBetween", 1..frame),
     ] {
         pinned.write(&path).unwrap();
         assert_eq!(

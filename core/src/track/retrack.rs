@@ -1,27 +1,38 @@
-//! Re-tracking part of a monocular track from a frame, forward or backward, as the user does
-//! after pinning a frame where the automatic fit went wrong: the pose at that frame is refitted
-//! with its pins, then each following frame (in the chosen direction) is fitted from its
-//! predecessor. The shape and the camera stay the track's; frames on the other side keep their
-//! poses. Backward runs the forward machinery (KLT features included) on the reversed frames.
+//! Re-tracking part of a monocular track from a frame, forward or backward, or between two
+//! frames, as the user does after pinning a frame where the automatic fit went wrong: the pose
+//! at the start frame is refitted with its pins, then each following frame (in the chosen
+//! direction) is fitted from its predecessor. The shape and the camera stay the track's;
+//! frames outside keep their poses. Backward runs the forward machinery (KLT features
+//! included) on the reversed frames; between runs both ways and blends them.
 
-use super::{pins_by_frame, silhouette, Clip, Progress, Timings, TrackOptions, TrackerError, View};
-use crate::model::BodyModel;
+use super::{
+    pins_by_frame, silhouette, smooth, Clip, Progress, Timings, TrackOptions, TrackerError, View,
+};
+use crate::camera::Camera;
+use crate::model::{BodyModel, Pose};
 use crate::track::{image::Gray, mask::Mask};
-use crate::trackfile::{Pin, Track};
+use crate::trackfile::{FrameTrack, Pin, Track};
 
-/// Which way a re-track runs from its start frame.
+/// Which way a re-track runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Direction {
-    /// Towards later frames.
+    /// From the first frame towards later frames.
     Forward,
-    /// Towards earlier frames.
+    /// From the last frame towards earlier frames.
     Backward,
+    /// Both, blended: each frame leans on the run from its nearer end.
+    Between,
 }
 
-/// Re-track `track` (one view) from frame `from` in `direction` over `frames` and `mattes`,
-/// given in clip order and numbered from `first_frame`; `from` must be the first of them
-/// (forward) or the last (backward) and a frame of `track`. `opts.pins` are all the track's
-/// pins: those in the re-tracked frames are fitted, and all are kept in the result.
+/// Two runs of [`Direction::Between`] whose poses' joints project further apart than this
+/// (pixels, mean) disagree (a limb pair crossed in one of them): the frame takes the better
+/// fitting run's pose instead of a blend.
+const AGREE_PX: f64 = 3.0;
+
+/// Re-track `track` (one view) over `frames` and `mattes`, given in clip order and numbered
+/// from `first_frame`: forward from the first of them, backward from the last, or between
+/// the two. The start frames must be frames of `track`. `opts.pins` are all the track's pins:
+/// those in the re-tracked frames are fitted, and all are kept in the result.
 #[allow(clippy::too_many_arguments)]
 pub fn retrack(
     model: &BodyModel,
@@ -51,69 +62,168 @@ pub fn retrack(
             cam.image_size()[1]
         )));
     }
-    let n = frames.len();
-    // Tracking order: index k is clip frame `number(k)`.
-    let number = |k: usize| match direction {
-        Direction::Forward => first_frame + k as i64,
-        Direction::Backward => first_frame + (n - 1 - k) as i64,
-    };
-    let from = number(0);
-    let start = track
-        .frame(from)
-        .ok_or_else(|| bad(format!("frame {from} is not in the track: track it first")))?
-        .pose;
-    let (frames, mattes): (Vec<Gray>, Vec<Mask>) = (0..n)
-        .map(|k| {
-            let i = (number(k) - first_frame) as usize;
-            (frames[i].clone(), mattes[i].clone())
-        })
-        .unzip();
-    // The pins of the re-tracked frames, renumbered by tracking index (errors name the
-    // track's own pin index).
-    let (index, pins): (Vec<usize>, Vec<Pin>) = opts
-        .pins
-        .iter()
-        .enumerate()
-        .filter_map(|(i, p)| {
-            let k = (0..n).find(|&k| number(k) == p.frame)?;
-            Some((
-                i,
-                Pin {
-                    frame: k as i64,
-                    ..*p
-                },
-            ))
-        })
-        .unzip();
-    let pins = pins_by_frame(model, &pins, 0, n, 1).map_err(|e| match e {
-        TrackerError::BadPin { index: i, why } => TrackerError::BadPin {
-            index: index[i],
-            why,
-        },
-        e => e,
-    })?;
     let mut timings = Timings::default();
-    let clip = Clip {
+    let run = Run {
         model,
-        views: pins
-            .into_iter()
-            .map(|p| View::new(cam.clone(), &frames, &mattes, p))
-            .collect(),
-        splits: silhouette::splits(model),
+        track,
+        frames,
+        mattes,
+        first_frame,
         opts,
-        anchor_first: true,
+        progress,
     };
-    let fits = clip.pass(&track.shape, &start, progress, "frames", &mut timings)?;
+    let fitted = match direction {
+        Direction::Between if frames.len() > 1 => {
+            let f = run.one_way(Direction::Forward, "forward", &mut timings)?;
+            let b = run.one_way(Direction::Backward, "backward", &mut timings)?;
+            blend_runs(model, cam, &track.shape, f, b)
+        }
+        Direction::Backward => run.one_way(Direction::Backward, "frames", &mut timings)?,
+        _ => run.one_way(Direction::Forward, "frames", &mut timings)?,
+    };
     let mut out = track.clone();
     out.pins = opts.pins.clone();
-    for (k, f) in fits.iter().enumerate() {
-        let ft = clip.frame_track(k, f, number(k));
+    for ft in fitted {
         match out.frames.binary_search_by_key(&ft.frame, |f| f.frame) {
             Ok(i) => out.frames[i] = ft,
             Err(i) => out.frames.insert(i, ft),
         }
     }
-    out.first_frame = out.first_frame.min(number(0).min(number(n - 1)));
-    out.last_frame = out.last_frame.max(number(0).max(number(n - 1)));
+    let last = first_frame + frames.len() as i64 - 1;
+    out.first_frame = out.first_frame.min(first_frame);
+    out.last_frame = out.last_frame.max(last);
     Ok((out, timings))
+}
+
+/// What a re-track runs over.
+struct Run<'a> {
+    model: &'a BodyModel,
+    track: &'a Track,
+    frames: &'a [Gray],
+    mattes: &'a [Mask],
+    first_frame: i64,
+    opts: &'a TrackOptions,
+    progress: Progress<'a>,
+}
+
+impl Run<'_> {
+    /// One pass from the first frame forward or from the last backward; the fitted frames in
+    /// clip order.
+    fn one_way(
+        &self,
+        direction: Direction,
+        stage: &str,
+        timings: &mut Timings,
+    ) -> Result<Vec<FrameTrack>, TrackerError> {
+        let (model, opts, n) = (self.model, self.opts, self.frames.len());
+        // Tracking order: index k is clip frame `number(k)`.
+        let number = |k: usize| match direction {
+            Direction::Backward => self.first_frame + (n - 1 - k) as i64,
+            _ => self.first_frame + k as i64,
+        };
+        let from = number(0);
+        let start = self
+            .track
+            .frame(from)
+            .ok_or_else(|| TrackerError::Retrack {
+                why: format!("frame {from} is not in the track: track it first"),
+            })?
+            .pose;
+        let (frames, mattes): (Vec<Gray>, Vec<Mask>) = (0..n)
+            .map(|k| {
+                let i = (number(k) - self.first_frame) as usize;
+                (self.frames[i].clone(), self.mattes[i].clone())
+            })
+            .unzip();
+        // The pins of the re-tracked frames, renumbered by tracking index (errors name the
+        // track's own pin index).
+        let (index, pins): (Vec<usize>, Vec<Pin>) = opts
+            .pins
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| {
+                let k = (0..n).find(|&k| number(k) == p.frame)?;
+                Some((
+                    i,
+                    Pin {
+                        frame: k as i64,
+                        ..*p
+                    },
+                ))
+            })
+            .unzip();
+        let pins = pins_by_frame(model, &pins, 0, n, 1).map_err(|e| match e {
+            TrackerError::BadPin { index: i, why } => TrackerError::BadPin {
+                index: index[i],
+                why,
+            },
+            e => e,
+        })?;
+        let clip = Clip {
+            model,
+            views: pins
+                .into_iter()
+                .map(|p| View::new(self.track.views[0].clone(), &frames, &mattes, p))
+                .collect(),
+            splits: silhouette::splits(model),
+            opts,
+            anchor_first: true,
+        };
+        let fits = clip.pass(&self.track.shape, &start, self.progress, stage, timings)?;
+        let mut out: Vec<FrameTrack> = fits
+            .iter()
+            .enumerate()
+            .map(|(k, f)| clip.frame_track(k, f, number(k)))
+            .collect();
+        out.sort_by_key(|f| f.frame);
+        Ok(out)
+    }
+}
+
+/// The frames of a between re-track from its forward and backward runs (clip order): a blend
+/// weighted towards the run from the nearer end where the runs agree, else the better fit.
+fn blend_runs(
+    model: &BodyModel,
+    cam: &Camera,
+    shape: &[f64],
+    forward: Vec<FrameTrack>,
+    backward: Vec<FrameTrack>,
+) -> Vec<FrameTrack> {
+    let n = forward.len();
+    let joints = |p: &Pose| -> Vec<[f64; 3]> {
+        model
+            .pose(p, shape)
+            .joints
+            .iter()
+            .map(|&j| cam.project(j))
+            .collect()
+    };
+    forward
+        .into_iter()
+        .zip(backward)
+        .enumerate()
+        .map(|(k, (f, b))| {
+            let w = k as f64 / (n - 1) as f64;
+            let (jf, jb) = (joints(&f.pose), joints(&b.pose));
+            let apart = jf
+                .iter()
+                .zip(&jb)
+                .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+                .sum::<f64>()
+                / jf.len() as f64;
+            let error = |t: &FrameTrack| t.views.iter().map(|v| v.fit_error).sum::<f64>();
+            if apart <= AGREE_PX {
+                let views = if w < 0.5 { f.views } else { b.views };
+                FrameTrack {
+                    frame: f.frame,
+                    pose: smooth::blend(&f.pose, &b.pose, w),
+                    views,
+                }
+            } else if error(&b) < error(&f) {
+                b
+            } else {
+                f
+            }
+        })
+        .collect()
 }

@@ -130,6 +130,24 @@ pub fn smooth_run(poses: &[Pose], sigma: f64) -> Vec<Pose> {
         .collect()
 }
 
+/// The pose a share `w` (0–1) of the way from `a` to `b`: every DOF linearly, the root
+/// rotation along the shortest arc (kept on `a`'s side of full turns).
+pub fn blend(a: &Pose, b: &Pose, w: f64) -> Pose {
+    let rot = root_rotation();
+    let root = |p: &Pose| Vector3::new(p.0[rot[0]], p.0[rot[1]], p.0[rot[2]]);
+    let mut out = Pose(std::array::from_fn(|i| (1.0 - w) * a.0[i] + w * b.0[i]));
+    let (qa, qb) = (
+        UnitQuaternion::from_scaled_axis(root(a)),
+        UnitQuaternion::from_scaled_axis(root(b)),
+    );
+    let q = qa.try_slerp(&qb, w, 1e-9).unwrap_or(qa);
+    let v = nearest_turn(q.scaled_axis(), root(a));
+    for (c, &i) in rot.iter().enumerate() {
+        out.0[i] = v[c];
+    }
+    out
+}
+
 /// The rotation vector of the same rotation as `v` (angle ± 2π about its axis) nearest to `near`:
 /// the track keeps its own unwrapped angles through full turns.
 fn nearest_turn(v: Vector3<f64>, near: Vector3<f64>) -> Vector3<f64> {

@@ -16,10 +16,13 @@ use std::time::Duration;
 const POLL: Duration = Duration::from_millis(100);
 
 /// Share (start, length) of the tracker's run per stage of `core::track::track`; a re-track
-/// has only the frames stage.
+/// has only the frames stage, or a forward and a backward one.
 fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
     match stage {
         "frames" if retrack => Some((0.0, 1.0)),
+        // The two runs of a re-track between two frames.
+        "forward" => Some((0.0, 0.5)),
+        "backward" => Some((0.5, 0.5)),
         "features" => Some((0.0, 0.1)),
         "initial pass" => Some((0.1, 0.35)),
         "keyframes" => Some((0.45, 0.2)),
@@ -134,5 +137,6 @@ mod tests {
         assert!((end - 1.0).abs() < 1e-12);
         assert_eq!(stage_span("unknown", false), None);
         assert_eq!(stage_span("frames", true), Some((0.0, 1.0)));
+        assert_eq!(stage_span("backward", true), Some((0.5, 0.5)));
     }
 }
