@@ -1,6 +1,6 @@
 //! `bodyreshape track` and `bodyreshape eval track`.
 
-use bodyreshape_core::camera::Camera;
+use bodyreshape_core::camera::read_camera_file;
 use bodyreshape_core::eval::{accuracy_3d, evaluate, jitter};
 use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{image::Gray, mask::Mask, track, track_views};
@@ -49,23 +49,6 @@ pub struct TrackArgs {
     /// Output track file.
     #[arg(short = 'o', long = "out")]
     out: PathBuf,
-}
-
-/// The cameras of a `--views` file.
-pub fn read_cameras(path: &Path) -> Result<Vec<Camera>, String> {
-    #[derive(serde::Deserialize)]
-    struct CameraFile {
-        views: Vec<Camera>,
-    }
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let f: CameraFile = serde_json::from_str(&text)
-        .map_err(|e| format!("{}: not a camera file: {e}", path.display()))?;
-    for (i, c) in f.views.iter().enumerate() {
-        if let Some(why) = c.problem() {
-            return Err(format!("{}: camera {i}: {why}", path.display()));
-        }
-    }
-    Ok(f.views)
 }
 
 /// The pins of a `--pins` file.
@@ -168,7 +151,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
             a.masks.len()
         ));
     }
-    let cams = a.views.as_deref().map(read_cameras).transpose()?;
+    let cams = a.views.as_deref().map(read_camera_file).transpose()?;
     match &cams {
         Some(c) if c.len() != a.frames.len() => {
             return Err(format!(

@@ -150,6 +150,24 @@ impl Camera {
     }
 }
 
+/// The cameras of a camera file, `{"views": [camera, …]}` (one per view, in view order; see
+/// the README for the conventions), each checked ([`Camera::problem`]).
+pub fn read_camera_file(path: &std::path::Path) -> Result<Vec<Camera>, String> {
+    #[derive(Deserialize)]
+    struct CameraFile {
+        views: Vec<Camera>,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let f: CameraFile = serde_json::from_str(&text)
+        .map_err(|e| format!("{}: not a camera file: {e}", path.display()))?;
+    for (i, c) in f.views.iter().enumerate() {
+        if let Some(why) = c.problem() {
+            return Err(format!("{}: camera {i}: {why}", path.display()));
+        }
+    }
+    Ok(f.views)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -137,9 +137,11 @@ fn a_blend_takes_the_short_arc_of_the_root_rotation() {
     assert_eq!(blend(&a, &b, 0.0).0, a.0);
     let half = blend(&a, &b, 0.5);
     assert!((half.0[0] - 0.5).abs() < 1e-12 && (half.0[knee] - 0.4).abs() < 1e-12);
-    let facing = root_quat(&half).angle_to(&UnitQuaternion::from_scaled_axis(
-        Vector3::new(0.0, 180.0 * deg, 0.0),
-    ));
+    let facing = root_quat(&half).angle_to(&UnitQuaternion::from_scaled_axis(Vector3::new(
+        0.0,
+        180.0 * deg,
+        0.0,
+    )));
     assert!(facing < 1e-9, "{facing}");
     let end = blend(&a, &b, 1.0);
     assert!(root_quat(&end).angle_to(&root_quat(&b)) < 1e-9);

@@ -10,13 +10,14 @@ mod run;
 use crate::ofx::sys::interact::set_overlay;
 use crate::ofx::{self, is_name, stat, sys, Depth, Effect, Image, ParamSet, PropSet, RenderArgs};
 use crate::shared::{self, TrackCache};
+use bodyreshape_core::camera::{read_camera_file, Camera};
 use bodyreshape_core::model::BodyModel;
 use bodyreshape_core::track::retrack::Direction;
 use bodyreshape_core::track::smooth::{smooth_frames, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{TrackOptions, TrackerError};
 use bodyreshape_core::trackfile::{Link, Pin, Track};
 use bodyreshape_core::warp::image::Sample;
-use frames::MatteSource;
+use frames::{MatteSource, ViewInput};
 use openfx_sys as k;
 use overlay::Marks;
 use std::path::{Path, PathBuf};
@@ -67,6 +68,14 @@ const CLEAR_PINS: &str = "clearPins";
 const OUTPUT: &str = "output";
 /// The matte input of the General context; its alpha is the actor's silhouette.
 const MATTE_CLIP: &[u8] = b"Matte\0";
+/// Views of a calibrated multi-view clip: Source (view 1) and the View 2 … View 8 inputs.
+const MAX_VIEWS: usize = 8;
+const CAMERA_FILE: &str = "cameraFile";
+
+/// The clip name of View input `v` (2 ≤ v ≤ [`MAX_VIEWS`]), NUL-terminated.
+fn view_clip(v: usize) -> String {
+    format!("View{v}\0")
+}
 
 /// Share of the progress bar for fetching the frames; the tracker gets the rest.
 const FETCH_SHARE: f64 = 0.1;
@@ -131,6 +140,18 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
         m.set_int(k::kOfxImageClipPropOptional, 0, 0)?;
         m.set_int(k::kOfxImageEffectPropSupportsTiles, 0, 1)?;
         m.set_int(k::kOfxImageEffectPropTemporalClipAccess, 0, 1)?;
+        // Calibrated multi-view footage: views 2… as optional inputs, each the view's
+        // footage with the actor's matte in its alpha.
+        for v in 2..=MAX_VIEWS {
+            let c = effect.define_clip(view_clip(v).as_bytes())?;
+            c.set_names(
+                k::kOfxImageEffectPropSupportedComponents,
+                &[k::kOfxImageComponentRGBA, k::kOfxImageComponentAlpha],
+            )?;
+            c.set_int(k::kOfxImageClipPropOptional, 0, 1)?;
+            c.set_int(k::kOfxImageEffectPropSupportsTiles, 0, 1)?;
+            c.set_int(k::kOfxImageEffectPropTemporalClipAccess, 0, 1)?;
+        }
     }
     let params = effect.params()?;
     ofx::define_file_path(
@@ -140,6 +161,15 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
         "Where Track writes the track file (.track, JSON): the body shape and a pose per frame. \
          Body Reshape reads the same file.",
         false,
+    )?;
+    ofx::define_file_path(
+        &params,
+        CAMERA_FILE,
+        "Camera File",
+        "Calibrated multi-view footage: the camera file (JSON, one camera per view, OpenCV K, R, \
+         t; see the README). View 1 is the Source with its Matte, views 2… the View 2… inputs \
+         (footage with the actor's matte as alpha). Empty: monocular.",
+        true,
     )?;
     ofx::define_bool(
         &params,
@@ -242,8 +272,10 @@ filter), so the reshape does not jitter with per-frame fitting noise. 0 is off."
 /// What a track run reads from the node.
 struct Setup {
     path: PathBuf,
-    source: ofx::Clip,
-    matte: MatteSource,
+    /// View 1 (Source and its matte), then the connected View inputs.
+    views: Vec<ViewInput>,
+    /// The Camera File's cameras, one per view, when set.
+    cameras: Option<Vec<Camera>>,
     /// The node's frame range.
     range: (i64, i64),
     frame_rate: f64,
@@ -412,9 +444,12 @@ impl Instance {
             k::kOfxImageEffectContextGeneral,
             &effect.props()?.get_str(k::kOfxImageEffectPropContext, 0)?,
         );
+        let connected = |c: &ofx::Clip| -> ofx::Result<bool> {
+            Ok(c.props()?.get_int(k::kOfxImageClipPropConnected, 0)? != 0)
+        };
         let matte = if general {
             let m = effect.clip(MATTE_CLIP)?;
-            if m.props()?.get_int(k::kOfxImageClipPropConnected, 0)? == 0 {
+            if !connected(&m)? {
                 return Err(ofx::Error::Msg(
                     "connect the actor's matte (a keyer or roto) to the Matte input".into(),
                 ));
@@ -423,10 +458,62 @@ impl Instance {
         } else {
             MatteSource::SourceAlpha
         };
+        let mut views = vec![ViewInput {
+            clip: source,
+            name: "Source".into(),
+            matte,
+        }];
+        if general {
+            // The View inputs in order; a gap would leave the views unmatched to cameras.
+            let mut gap = None;
+            for v in 2..=MAX_VIEWS {
+                let c = effect.clip(view_clip(v).as_bytes())?;
+                match (connected(&c)?, gap) {
+                    (true, Some(g)) => {
+                        return Err(ofx::Error::Msg(format!(
+                            "View {v} is connected but View {g} is not: connect the views in order"
+                        )))
+                    }
+                    (true, None) => views.push(ViewInput {
+                        clip: c,
+                        name: format!("View {v}"),
+                        matte: MatteSource::SourceAlpha,
+                    }),
+                    (false, None) => gap = Some(v),
+                    (false, Some(_)) => {}
+                }
+            }
+        }
+        let camera_file = params.get(CAMERA_FILE)?.string()?;
+        let cameras = if camera_file.is_empty() {
+            if views.len() > 1 {
+                return Err(ofx::Error::Msg(format!(
+                    "{} views are connected but no Camera File is set: multi-view tracking \
+                     needs the calibrated cameras",
+                    views.len()
+                )));
+            }
+            None
+        } else {
+            let cams = read_camera_file(Path::new(&camera_file)).map_err(ofx::Error::Msg)?;
+            if cams.len() != views.len() {
+                return Err(ofx::Error::Msg(format!(
+                    "the Camera File has {} cameras but {} views are connected (Source{})",
+                    cams.len(),
+                    views.len(),
+                    match views.len() {
+                        1 => String::new(),
+                        2 => " and View 2".into(),
+                        n => format!(" and View 2–{n}"),
+                    }
+                )));
+            }
+            Some(cams)
+        };
         Ok(Setup {
             path,
-            source,
-            matte,
+            views,
+            cameras,
             range,
             frame_rate,
             keyframes: params.get(KEYFRAMES)?.int_at(time)?.max(1) as usize,
@@ -485,19 +572,36 @@ impl Instance {
             ));
             Ok(())
         };
-        let Some((grays, mattes)) =
-            frames::fetch(s.source, &s.matte, (first, last), &bar, FETCH_SHARE)?
-        else {
-            return cancelled();
-        };
+        let nv = s.views.len();
+        let mut views = Vec::with_capacity(nv);
+        for (i, v) in s.views.iter().enumerate() {
+            let span = (FETCH_SHARE * i as f64 / nv as f64, FETCH_SHARE / nv as f64);
+            let Some(frames) = frames::fetch(v, (first, last), &bar, span)? else {
+                return cancelled();
+            };
+            // Named here, in clip frames, for every view (the tracker counts from 0).
+            if let Some(i) = frames.1.iter().position(|m| m.area() == 0) {
+                let view = if nv > 1 {
+                    format!("{}: ", v.name)
+                } else {
+                    String::new()
+                };
+                return Err(ofx::Error::Msg(format!(
+                    "{view}frame {}: the matte is empty (no actor to track): check {}",
+                    first + i as i64,
+                    v.matte_name()
+                )));
+            }
+            views.push(frames);
+        }
         let (pins, links) = match &old {
-            None => user_constraints(self.model, &s.path, first..=last),
+            None => user_constraints(self.model, &s.path, first..=last, nv),
             Some((t, _)) => (t.pins.clone(), t.links.clone()),
         };
         let run = run::Run {
             model: self.model,
-            frames: &grays,
-            mattes: &mattes,
+            views: &views,
+            cameras: s.cameras.as_deref(),
             first_frame: first,
             frame_rate: s.frame_rate,
             options: TrackOptions {
@@ -510,7 +614,10 @@ impl Instance {
         let mut track = match run.run(&bar, FETCH_SHARE)? {
             Ok(t) => t,
             Err(TrackerError::Aborted) => return cancelled(),
-            Err(e) => return Err(ofx::Error::Msg(tracker_error(&e, first))),
+            Err(e) => {
+                let names: Vec<&str> = s.views.iter().map(|v| v.name.as_str()).collect();
+                return Err(ofx::Error::Msg(tracker_error(&e, first, &names)));
+            }
         };
         smooth_frames(&mut track, first..=last, s.smoothing);
         track.links = links;
@@ -555,8 +662,12 @@ fn between_pins(track: &Track, (first, last): (i64, i64), at: i64) -> (i64, i64)
 }
 
 /// A tracker error with clip frame numbers (the tracker counts from 0).
-fn tracker_error(e: &TrackerError, first: i64) -> String {
+fn tracker_error(e: &TrackerError, first: i64, views: &[&str]) -> String {
     match e {
+        TrackerError::BadView { view, why } => match views.get(*view) {
+            Some(name) => format!("{name}: {why}"),
+            None => e.to_string(),
+        },
         TrackerError::EmptyMatte { index } => format!(
             "frame {}: the matte is empty (no actor to track): check the Matte input's alpha",
             first + *index as i64
@@ -570,11 +681,12 @@ fn tracker_error(e: &TrackerError, first: i64) -> String {
 }
 
 /// Pins and links are the user's: a re-track fits the pins of the file it replaces that fall
-/// in the new range and keeps them and the links there (monocular: view 0).
+/// in the new range and in the `views` tracked, and keeps them and the links there.
 fn user_constraints(
     model: &BodyModel,
     path: &Path,
     range: std::ops::RangeInclusive<i64>,
+    views: usize,
 ) -> (Vec<Pin>, Vec<Link>) {
     let Ok(old) = Track::read(path, Some(model.hash())) else {
         return (Vec::new(), Vec::new());
@@ -582,12 +694,16 @@ fn user_constraints(
     let pins = old
         .pins
         .into_iter()
-        .filter(|p| p.view == 0 && range.contains(&p.frame))
+        .filter(|p| (p.view as usize) < views && range.contains(&p.frame))
         .collect();
     let links = old
         .links
         .into_iter()
-        .filter(|l| l.view == 0 && range.contains(&l.from_frame) && range.contains(&l.to_frame))
+        .filter(|l| {
+            (l.view as usize) < views
+                && range.contains(&l.from_frame)
+                && range.contains(&l.to_frame)
+        })
         .collect();
     (pins, links)
 }
@@ -630,9 +746,15 @@ mod tests {
 
     #[test]
     fn tracker_errors_name_clip_frames() {
-        let e = tracker_error(&TrackerError::EmptyMatte { index: 2 }, 11);
+        let e = tracker_error(&TrackerError::EmptyMatte { index: 2 }, 11, &["Source"]);
         assert!(e.starts_with("frame 13: the matte is empty"), "{e}");
-        let e = tracker_error(&TrackerError::SizeMismatch { index: 0 }, -4);
+        let e = tracker_error(&TrackerError::SizeMismatch { index: 0 }, -4, &["Source"]);
         assert!(e.starts_with("frame -4:"), "{e}");
+        let bad = TrackerError::BadView {
+            view: 1,
+            why: "frames are 96×64, the camera expects 48×32".into(),
+        };
+        let e = tracker_error(&bad, 1, &["Source", "View 2"]);
+        assert_eq!(e, "View 2: frames are 96×64, the camera expects 48×32");
     }
 }

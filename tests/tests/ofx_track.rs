@@ -87,10 +87,12 @@ fn describes_the_node_in_both_contexts() {
         "an overlay interact"
     );
     assert_eq!(p.clip_names(Context::Filter), ["Source", "Output"]);
-    assert_eq!(
-        p.clip_names(Context::General),
-        ["Source", "Output", "Matte"]
-    );
+    let mut general = vec!["Source".to_string(), "Output".into(), "Matte".into()];
+    general.extend((2..=8).map(|v| format!("View{v}")));
+    assert_eq!(p.clip_names(Context::General), general);
+    let view = p.clip_props(Context::General, "View2").unwrap();
+    assert_eq!(view.int("OfxImageClipPropOptional", 0), Some(1));
+    assert_eq!(view.int("OfxImageEffectPropTemporalClipAccess", 0), Some(1));
     for ctx in [Context::Filter, Context::General] {
         let file = p.param_props(ctx, "trackFile").unwrap();
         assert_eq!(
@@ -102,6 +104,8 @@ fn describes_the_node_in_both_contexts() {
             Some(0),
             "a file to save"
         );
+        let cams = p.param_props(ctx, "cameraFile").unwrap();
+        assert_eq!(cams.int("OfxParamPropStringFilePathExists", 0), Some(1));
         let whole = p.param_props(ctx, "wholeRange").unwrap();
         assert_eq!(whole.int("OfxParamPropDefault", 0), Some(1));
         for (n, def) in [("firstFrame", 1), ("lastFrame", 100), ("keyframes", 20)] {
@@ -634,4 +638,79 @@ fn pins_dragged_in_the_viewer_fix_the_frame_when_retracking() {
     }
     i.press("clearPins", time);
     assert!(Track::read(&path, None).unwrap().pins.is_empty());
+}
+
+/// Calibrated multi-view footage in the host: Source and Matte are view 1, the View 2–4 inputs
+/// the other views (keyed RGBA); with the Camera File, Track writes a calibrated 4-view track
+/// whose joints and body height match the truth in metres.
+#[test]
+fn tracks_calibrated_views_from_the_view_inputs() {
+    use bodyreshape_core::synth::SynthOptions;
+    let opts = SynthOptions {
+        views: 4,
+        frames: 6,
+        width: 320,
+        height: 180,
+        mask_noise: 1.0,
+        ..SynthOptions::default()
+    };
+    let clips = clip::views("track-4views", &opts);
+    let path = out_path("views");
+    let i = general(&clips[0], &path);
+    i.set_int("keyframes", 3);
+    for (v, c) in clips.iter().enumerate().skip(1) {
+        let name = format!("View{}", v + 1);
+        i.connect(&name, true);
+        i.set_frames(
+            &name,
+            1.0,
+            25.0,
+            (0..6).map(|f| c.keyed(f, Depth::U8)).collect(),
+        );
+    }
+    assert_eq!(i.press("track", 1.0), stat::FAILED);
+    let m = i.persistent_message().unwrap();
+    assert!(
+        m.contains("4 views are connected but no Camera File is set"),
+        "{m}"
+    );
+    let cameras = |n: usize| {
+        let views = &clips[0].track.views[..n];
+        let json = serde_json::json!({ "views": views });
+        let f = path.with_file_name(format!("cameras{n}.json"));
+        std::fs::write(&f, json.to_string()).unwrap();
+        f
+    };
+    assert_eq!(
+        i.set_string("cameraFile", cameras(3).to_str().unwrap()),
+        stat::OK
+    );
+    assert_eq!(i.press("track", 1.0), stat::FAILED);
+    let m = i.persistent_message().unwrap();
+    assert!(
+        m.contains("the Camera File has 3 cameras but 4 views are connected (Source and View 2–4)"),
+        "{m}"
+    );
+    i.connect("View3", false);
+    assert_eq!(i.press("track", 1.0), stat::FAILED);
+    let m = i.persistent_message().unwrap();
+    assert!(m.contains("View 4 is connected but View 3 is not"), "{m}");
+    i.connect("View3", true);
+    assert_eq!(
+        i.set_string("cameraFile", cameras(4).to_str().unwrap()),
+        stat::OK
+    );
+    let t0 = std::time::Instant::now();
+    assert_eq!(i.press("track", 1.0), stat::OK, "{:?}", i.messages());
+    let secs = t0.elapsed().as_secs_f64();
+    let t = Track::read(&path, Some(clip::model().hash())).unwrap();
+    assert_eq!((t.views.len(), t.frames.len()), (4, 6));
+    let a = eval::accuracy_3d(clip::model(), &t, &clips[0].track).expect("a calibrated track");
+    println!(
+        "Body Track, 4 views × 6 frames 320×180: {secs:.1} s; 3D joint error {:.2} cm, \
+         body height error {:.2} cm",
+        a.joint_mean_cm, a.height_error_cm
+    );
+    assert!(a.joint_mean_cm < 4.0, "{} cm", a.joint_mean_cm);
+    assert!(a.height_error_cm < 2.0, "{} cm", a.height_error_cm);
 }

@@ -11,49 +11,69 @@ use bodyreshape_core::warp::Rect;
 /// Alpha at or above this is inside the matte.
 pub const MATTE_THRESHOLD: f32 = 0.5;
 
-/// Where the matte comes from.
+/// Where a view's matte comes from.
 pub enum MatteSource {
-    /// The Source's own alpha (Filter context).
+    /// The footage's own alpha (the Filter context's Source, and the View inputs).
     SourceAlpha,
     /// The alpha of this clip (General context's Matte input).
     Clip(Clip),
 }
 
-/// The frames `first..=last`: grey Source and matte per frame, or None when the user
-/// aborted. `bar` covers `share` of the whole task.
+/// One view's input: its footage clip, named as the user sees it, and where its matte is.
+pub struct ViewInput {
+    pub clip: Clip,
+    pub name: String,
+    pub matte: MatteSource,
+}
+
+impl ViewInput {
+    /// Where the user fixes this view's matte.
+    pub fn matte_name(&self) -> String {
+        match (&self.matte, self.name.as_str()) {
+            (MatteSource::Clip(_), _) => "the Matte input's alpha".into(),
+            (MatteSource::SourceAlpha, "Source") => "the Source's alpha".into(),
+            (MatteSource::SourceAlpha, name) => format!("{name}'s alpha"),
+        }
+    }
+}
+
+/// The frames `first..=last` of a view: grey footage and matte per frame, or None when the
+/// user aborted. The fetch moves `bar` over `(start, share)` of the whole task.
 pub fn fetch(
-    source: Clip,
-    matte: &MatteSource,
+    view: &ViewInput,
     (first, last): (i64, i64),
     bar: &Progress,
-    share: f64,
+    (start, share): (f64, f64),
 ) -> ofx::Result<Option<(Vec<Gray>, Vec<Mask>)>> {
-    let rod = source.region_of_definition(first as f64)?;
+    let name = &view.name;
+    let rod = view.clip.region_of_definition(first as f64)?;
     // Track image coordinates start at the top-left of the frame (0, 0)–(x2, y2), as Body
     // Reshape assumes (core::edit).
     let frame = Rect::new(0, 0, rod[2].ceil() as i32, rod[3].ceil() as i32);
     if frame.is_empty() {
         return Err(ofx::Error::Msg(format!(
-            "the Source is empty at frame {first}"
+            "the {name} is empty at frame {first}"
         )));
     }
     let n = (last - first + 1) as usize;
     let (mut grays, mut mattes) = (Vec::with_capacity(n), Vec::with_capacity(n));
     for (i, f) in (first..=last).enumerate() {
-        if !bar.update(share * i as f64 / n as f64) {
+        if !bar.update(start + share * i as f64 / n as f64) {
             return Ok(None);
         }
         let t = f as f64;
-        let src = image(source, t, frame, "Source")?;
+        let src = image(view.clip, t, frame, name)?;
         grays.push(gray(&src, frame)?);
-        let m = match matte {
+        let m = match &view.matte {
             MatteSource::SourceAlpha => {
                 if src.components == 3 {
-                    return Err(ofx::Error::Msg(
+                    return Err(ofx::Error::Msg(if name == "Source" {
                         "the Source has no alpha to use as the matte: give it one, or use the \
                          General context and connect a matte to Matte"
-                            .into(),
-                    ));
+                            .into()
+                    } else {
+                        format!("{name} has no alpha: its alpha must be the actor's matte")
+                    }));
                 }
                 alpha(&src, frame)?
             }

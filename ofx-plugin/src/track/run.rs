@@ -4,8 +4,10 @@
 //! polls an abort flag the progress bar sets.
 
 use crate::ofx::{self, Progress};
+use bodyreshape_core::camera::Camera;
 use bodyreshape_core::model::BodyModel;
 use bodyreshape_core::track::retrack::{retrack, Direction};
+use bodyreshape_core::track::CalibratedView;
 use bodyreshape_core::track::{self, image::Gray, mask::Mask, TrackOptions, TrackerError};
 use bodyreshape_core::trackfile::Track;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -31,12 +33,14 @@ fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
     }
 }
 
-/// The clip tracked by `core::track::track`, or re-tracked from a track by
-/// `core::track::retrack`; the bar goes from `start` to 1.
+/// The clip tracked by `core::track::track` (one view) or `track_views` (calibrated views),
+/// or re-tracked from a track by `core::track::retrack`; the bar goes from `start` to 1.
 pub struct Run<'a> {
     pub model: &'a BodyModel,
-    pub frames: &'a [Gray],
-    pub mattes: &'a [Mask],
+    /// Frames and mattes per view.
+    pub views: &'a [(Vec<Gray>, Vec<Mask>)],
+    /// The calibrated cameras of the views (`core::track::track_views`), if any.
+    pub cameras: Option<&'a [Camera]>,
     pub first_frame: i64,
     pub frame_rate: f64,
     pub options: TrackOptions,
@@ -67,23 +71,43 @@ impl Run<'_> {
         let (tx, rx) = mpsc::channel();
         std::thread::scope(|scope| {
             let worker = scope.spawn(move || {
-                let r = pool.install(|| match self.retrack {
-                    None => track::track(
+                let (frames, mattes) = (&self.views[0].0, &self.views[0].1);
+                let r = pool.install(|| match (self.retrack, self.cameras) {
+                    (Some((old, direction)), _) => retrack(
                         self.model,
-                        self.frames,
-                        self.mattes,
+                        old,
+                        frames,
+                        mattes,
                         self.first_frame,
-                        self.frame_rate,
+                        direction,
                         &self.options,
                         &progress,
                     ),
-                    Some((old, direction)) => retrack(
+                    (None, Some(cameras)) => {
+                        let views: Vec<CalibratedView> = cameras
+                            .iter()
+                            .zip(self.views)
+                            .map(|(camera, (frames, mattes))| CalibratedView {
+                                camera: camera.clone(),
+                                frames,
+                                mattes,
+                            })
+                            .collect();
+                        track::track_views(
+                            self.model,
+                            &views,
+                            self.first_frame,
+                            self.frame_rate,
+                            &self.options,
+                            &progress,
+                        )
+                    }
+                    (None, None) => track::track(
                         self.model,
-                        old,
-                        self.frames,
-                        self.mattes,
+                        frames,
+                        mattes,
                         self.first_frame,
-                        direction,
+                        self.frame_rate,
                         &self.options,
                         &progress,
                     ),

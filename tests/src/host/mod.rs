@@ -924,8 +924,11 @@ impl Plugin {
             let connected = !optional || mask;
             ic.props
                 .set_ints(ofx::kOfxImageClipPropConnected, &[connected as i32]);
+            // Mattes are Alpha; the View inputs of a multi-view clip are keyed RGBA.
             let comps = if n == "Mask" || n == "Matte" {
                 1
+            } else if n.starts_with("View") {
+                4
             } else {
                 components
             };
@@ -1060,6 +1063,17 @@ impl Instance {
             .action("OfxActionEndInstanceChanged", h, Some(&bracket), None);
         assert!(matches!(s, stat::OK | stat::REPLY_DEFAULT), "end: {s}");
         changed
+    }
+
+    /// Connect (or disconnect) clip `clip`, as the user wiring an input.
+    pub fn connect(&self, clip: &str, connected: bool) {
+        let clips = self.effect().clips.lock().unwrap();
+        let (_, c) = clips
+            .iter()
+            .find(|(n, _)| n == clip)
+            .unwrap_or_else(|| panic!("no clip {clip}"));
+        c.props
+            .set_ints(ofx::kOfxImageClipPropConnected, &[connected as i32]);
     }
 
     /// Give clip `clip` the frames `first, first + 1, …` (clipGetImage at those times), its
