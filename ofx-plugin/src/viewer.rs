@@ -168,16 +168,21 @@ fn square(c: [f64; 2], half: f64, s: [f64; 2]) -> [[f64; 2]; 4] {
     ]
 }
 
-/// The boundary of a binary mask (`w`×`h`, rows down) as segment point pairs along pixel
-/// edges, in image coordinates; collinear unit edges are merged into runs.
-pub fn outline(mask: &[u8], w: usize, h: usize) -> Vec<[f64; 2]> {
-    let inside = |x: i64, y: i64| {
+/// Whether pixel (x, y) of a binary mask (`w`×`h`, rows down) is set; outside it is not.
+pub fn inside(mask: &[u8], w: usize, h: usize) -> impl Fn(i64, i64) -> bool + '_ {
+    move |x, y| {
         x >= 0
             && y >= 0
             && (x as usize) < w
             && (y as usize) < h
             && mask[y as usize * w + x as usize] != 0
-    };
+    }
+}
+
+/// The boundary of a binary mask (`w`×`h`, rows down) as segment point pairs along pixel
+/// edges, in image coordinates; collinear unit edges are merged into runs.
+pub fn outline(mask: &[u8], w: usize, h: usize) -> Vec<[f64; 2]> {
+    let inside = inside(mask, w, h);
     let mut out = Vec::new();
     // Runs of edges where `edge(i)` holds along one line; `point(i)` is the edge's start.
     let mut runs = |len: i64, edge: &dyn Fn(i64) -> bool, point: &dyn Fn(i64) -> [f64; 2]| {

@@ -685,36 +685,48 @@ fn each_view_of_a_multi_view_track_warps_with_its_camera() {
     }
 }
 
+/// A CPU instance on a copy of `c`'s true track with a pin at the head at `frame` (written to
+/// `name`), and that track.
+fn head_pinned(c: &Clip, frame: i64, name: &str) -> (Instance, bodyreshape_core::trackfile::Track) {
+    use bodyreshape_core::model::skeleton::joint;
+    let mut track = c.track.clone();
+    track.pins =
+        bodyreshape_core::eval::pins_from_truth(clip::model(), &track, frame, 0, &[joint::HEAD])
+            .unwrap();
+    let path = clip::temp_dir().join(name);
+    track.write(&path).unwrap();
+    let i = instance(c, Depth::F32, 4);
+    assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
+    (i, track)
+}
+
+/// Whether pixel (x, y) (rows down) is inside `c`'s matte at `frame`.
+fn in_matte(c: &Clip, frame: i64) -> impl Fn(i64, i64) -> bool + '_ {
+    let mask = &c.mask[(frame - 1) as usize];
+    move |x, y| {
+        x >= 0
+            && y >= 0
+            && (x as usize) < c.width
+            && (y as usize) < c.height
+            && mask[y as usize * c.width + x as usize] != 0
+    }
+}
+
 /// Body Reshape's overlay is read-only: it draws the tracked model's outline along the
 /// actor's silhouette, a marker per joint and the frame's pins, and leaves the pen to the host.
 #[test]
 fn overlay_draws_the_track_and_its_pins_read_only() {
-    use bodyreshape_core::model::skeleton::joint;
     use bodyreshape_tests::host::interact::Pen;
     let c = small();
-    let mut track = c.track.clone();
     let frame = 3;
-    track.pins =
-        bodyreshape_core::eval::pins_from_truth(clip::model(), &track, frame, 0, &[joint::HEAD])
-            .unwrap();
-    let path = clip::temp_dir().join("reshape-overlay.track");
-    track.write(&path).unwrap();
-    let i = instance(c, Depth::F32, 4);
-    assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
+    let (i, track) = head_pinned(c, frame, "reshape-overlay.track");
     let overlay = i.overlay().expect("Body Reshape has an overlay");
     let (s, calls) = overlay.draw(frame as f64, 1.0);
     assert_eq!(s, stat::OK, "{:?}", i.messages());
     assert_eq!(calls.iter().filter(|d| d.primitive == 2).count(), 15);
     // Outline segment ends lie on the silhouette's boundary: the four pixels around each
     // lattice point are not all inside or all outside the actor's matte.
-    let mask = &c.mask[(frame - 1) as usize];
-    let inside = |x: i64, y: i64| {
-        x >= 0
-            && y >= 0
-            && (x as usize) < c.width
-            && (y as usize) < c.height
-            && mask[y as usize * c.width + x as usize] != 0
-    };
+    let inside = in_matte(c, frame);
     let outline: Vec<[f64; 2]> = calls
         .iter()
         .filter(|d| d.colour == [1.0, 1.0, 0.0, 1.0])
@@ -761,7 +773,6 @@ fn overlay_draws_the_track_and_its_pins_read_only() {
 /// and the pin's cross is drawn at the pin.
 #[test]
 fn overlay_draws_with_opengl_where_the_host_has_no_draw_suite() {
-    use bodyreshape_core::model::skeleton::joint;
     use bodyreshape_tests::host::gl::GlContext;
     let c = small();
     let gl = match GlContext::new(c.width, c.height) {
@@ -772,15 +783,8 @@ fn overlay_draws_with_opengl_where_the_host_has_no_draw_suite() {
         }
         Err(e) => panic!("no offscreen OpenGL: {e}"),
     };
-    let mut track = c.track.clone();
     let frame = 4;
-    track.pins =
-        bodyreshape_core::eval::pins_from_truth(clip::model(), &track, frame, 0, &[joint::HEAD])
-            .unwrap();
-    let path = clip::temp_dir().join("reshape-overlay-gl.track");
-    track.write(&path).unwrap();
-    let i = instance(c, Depth::F32, 4);
-    assert_eq!(i.set_string("trackFile", path.to_str().unwrap()), stat::OK);
+    let (i, track) = head_pinned(c, frame, "reshape-overlay-gl.track");
     let overlay = i.overlay().unwrap();
     assert_eq!(
         overlay.draw_gl(frame as f64, 1.0),
@@ -790,14 +794,7 @@ fn overlay_draws_with_opengl_where_the_host_has_no_draw_suite() {
     );
     let px = gl.pixels().unwrap();
     // Canonical y is up; the matte's rows go down.
-    let mask = &c.mask[(frame - 1) as usize];
-    let inside = |x: i64, y: i64| {
-        x >= 0
-            && y >= 0
-            && (x as usize) < c.width
-            && (y as usize) < c.height
-            && mask[y as usize * c.width + x as usize] != 0
-    };
+    let inside = in_matte(c, frame);
     let (mut yellow, mut near, mut cyan_at_pin) = (0, 0, 0);
     let pin = track.pins[0].image;
     for gy in 0..c.height {

@@ -972,6 +972,27 @@ unsafe extern "C" fn main_entry<N: Node>(
     out_args: ofx::OfxPropertySetHandle,
 ) -> ofx::OfxStatus {
     let effect = Effect(handle.cast_mut().cast());
+    guarded(
+        action,
+        N::LABEL,
+        |name| N::dispatch(name, effect, PropSet(in_args), PropSet(out_args)),
+        |msg| {
+            if !handle.is_null() {
+                effect.error_message(msg);
+            }
+        },
+    )
+}
+
+/// The body of every entry point: the action's name (NUL-terminated from the host) to
+/// `dispatch`; an error or a panic is given to `report` as "`label`: message" (itself guarded)
+/// and becomes `kOfxStatFailed`. Never unwinds.
+fn guarded(
+    action: *const c_char,
+    label: &str,
+    dispatch: impl FnOnce(&str) -> Result<ofx::OfxStatus>,
+    report: impl Fn(&str),
+) -> ofx::OfxStatus {
     let run = || -> Result<ofx::OfxStatus> {
         if action.is_null() {
             return Ok(stat::ERR_UNKNOWN);
@@ -980,23 +1001,17 @@ unsafe extern "C" fn main_entry<N: Node>(
         let name = unsafe { CStr::from_ptr(action) }
             .to_str()
             .map_err(|_| Error::Msg("action name is not UTF-8".into()))?;
-        N::dispatch(name, effect, PropSet(in_args), PropSet(out_args))
+        dispatch(name)
     };
-    let report = |msg: String| {
-        if !handle.is_null() {
-            let _ = catch_unwind(|| effect.error_message(&msg));
-        }
+    let fail = |msg: String| {
+        let _ = catch_unwind(AssertUnwindSafe(|| report(&msg)));
         stat::FAILED
     };
     match catch_unwind(AssertUnwindSafe(run)) {
         Ok(Ok(s)) => s,
         Ok(Err(Error::Status(_, s))) if s == stat::REPLY_DEFAULT => s,
-        Ok(Err(e)) => report(format!("{}: {e}", N::LABEL)),
-        Err(p) => report(format!(
-            "{}: internal error ({})",
-            N::LABEL,
-            panic_text(&*p)
-        )),
+        Ok(Err(e)) => fail(format!("{label}: {e}")),
+        Err(p) => fail(format!("{label}: internal error ({})", panic_text(&*p))),
     }
 }
 

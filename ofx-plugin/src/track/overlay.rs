@@ -38,13 +38,7 @@ impl Marks {
         let [w, h] = cam.image_size().map(|v| v as usize);
         let mut map = HostBuffer::zeroed(effect, w * h)?;
         let m = map.as_mut_slice();
-        let inside = |x: i64, y: i64| {
-            x >= 0
-                && y >= 0
-                && (x as usize) < w
-                && (y as usize) < h
-                && sil[y as usize * w + x as usize] != 0
-        };
+        let inside = crate::viewer::inside(&sil, w, h);
         for y in 0..h as i64 {
             for x in 0..w as i64 {
                 let edge = inside(x, y)

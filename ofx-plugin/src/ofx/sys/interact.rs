@@ -4,11 +4,10 @@
 //! draw with (Natron has only that); OpenGL is loaded at run time so the plugin does not link
 //! it, and draws in the context the host made current.
 
-use super::{check, panic_text, set_data, stat, suites, take_data, with_data};
+use super::{check, guarded, set_data, stat, suites, take_data, with_data};
 use super::{Effect, Error, PropSet, Result};
 use openfx_sys as ofx;
-use std::ffi::{c_char, c_void, CStr};
-use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::ffi::{c_char, c_void};
 use std::sync::OnceLock;
 
 /// An overlay interact: its action handler, called with the action name and the handles.
@@ -48,36 +47,18 @@ unsafe extern "C" fn interact_entry<O: Overlay>(
     out_args: ofx::OfxPropertySetHandle,
 ) -> ofx::OfxStatus {
     let interact = Interact(handle.cast_mut().cast());
-    let run = || -> Result<ofx::OfxStatus> {
-        if action.is_null() {
-            return Ok(stat::ERR_UNKNOWN);
-        }
-        // SAFETY: the host passes a NUL-terminated action name.
-        let name = unsafe { CStr::from_ptr(action) }
-            .to_str()
-            .map_err(|_| Error::Msg("action name is not UTF-8".into()))?;
-        O::dispatch(name, interact, PropSet(in_args), PropSet(out_args))
-    };
-    let report = |msg: String| {
-        if !in_args.is_null() {
-            let _ = catch_unwind(|| {
+    guarded(
+        action,
+        &format!("{} overlay", O::LABEL),
+        |name| O::dispatch(name, interact, PropSet(in_args), PropSet(out_args)),
+        |msg| {
+            if !in_args.is_null() {
                 if let Ok(e) = effect_of(&PropSet(in_args)) {
-                    e.error_message(&msg);
+                    e.error_message(msg);
                 }
-            });
-        }
-        stat::FAILED
-    };
-    match catch_unwind(AssertUnwindSafe(run)) {
-        Ok(Ok(s)) => s,
-        Ok(Err(Error::Status(_, s))) if s == stat::REPLY_DEFAULT => s,
-        Ok(Err(e)) => report(format!("{} overlay: {e}", O::LABEL)),
-        Err(p) => report(format!(
-            "{} overlay: internal error ({})",
-            O::LABEL,
-            panic_text(&*p)
-        )),
-    }
+            }
+        },
+    )
 }
 
 /// The effect instance an interact action is for (kOfxPropEffectInstance of its arguments).
