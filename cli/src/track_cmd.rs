@@ -2,7 +2,8 @@
 
 use bodyreshape_core::camera::read_camera_file;
 use bodyreshape_core::eval::{accuracy_3d, evaluate, jitter};
-use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
+use bodyreshape_core::track::retrack::{retrack, Direction};
+use bodyreshape_core::track::smooth::{smooth_frames, smooth_track, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{image::Gray, mask::Mask, track, track_views};
 use bodyreshape_core::track::{CalibratedView, TrackOptions};
 use bodyreshape_core::trackfile::Track;
@@ -43,12 +44,35 @@ pub struct TrackArgs {
     /// track file.
     #[arg(long)]
     pins: Option<PathBuf>,
+    /// Re-track part of this (monocular) track file instead of tracking from scratch: its
+    /// body shape, camera and pins (with --pins added) are kept; see --from.
+    #[arg(long)]
+    retrack: Option<PathBuf>,
+    /// With --retrack: the frame it starts from (a frame of the track).
+    #[arg(long, requires = "retrack")]
+    from: Option<i64>,
+    /// With --retrack: the other end (default: the clip's last frame forward, its first
+    /// backward; required between).
+    #[arg(long, requires = "retrack")]
+    to: Option<i64>,
+    /// With --retrack: forward (to later frames), backward, or between --from and --to from
+    /// both ends, blended.
+    #[arg(long, value_enum, default_value_t = RetrackDirection::Forward)]
+    direction: RetrackDirection,
     /// Body model file (default: the embedded model).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Output track file.
     #[arg(short = 'o', long = "out")]
     out: PathBuf,
+}
+
+/// `--direction` of a re-track.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum RetrackDirection {
+    Forward,
+    Backward,
+    Between,
 }
 
 /// The pins of a `--pins` file.
@@ -181,15 +205,11 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
             .unwrap_or_default(),
         ..Default::default()
     };
+    if let Some(path) = &a.retrack {
+        return run_retrack(&a, &model, path, &clips[0], opts);
+    }
     let t0 = std::time::Instant::now();
-    let progress = |stage: &str, done: usize, total: usize| {
-        eprint!("\rtrack: {stage:<14} {done:>5}/{total:<5}");
-        if done == total {
-            eprintln!();
-        }
-        let _ = std::io::stderr().flush();
-        true
-    };
+    let progress = progress_line;
     let (t, timings) = match cams {
         None => track(
             &model,
@@ -224,6 +244,77 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
             "out": a.out,
             "frames": n,
             "views": clips.len(),
+            "seconds": t0.elapsed().as_secs_f64(),
+            "seconds_per_frame": t0.elapsed().as_secs_f64() / n as f64,
+            "stages": timings,
+        })
+    );
+    Ok(())
+}
+
+/// The tracker's progress on one line of stderr.
+fn progress_line(stage: &str, done: usize, total: usize) -> bool {
+    eprint!("\rtrack: {stage:<14} {done:>5}/{total:<5}");
+    if done == total {
+        eprintln!();
+    }
+    let _ = std::io::stderr().flush();
+    true
+}
+
+/// `track --retrack FILE --from N`: re-track part of a track (`core::track::retrack`) and
+/// write it with the re-tracked frames smoothed.
+fn run_retrack(
+    a: &TrackArgs,
+    model: &bodyreshape_core::model::BodyModel,
+    path: &Path,
+    (frames, mattes): &(Vec<Gray>, Vec<Mask>),
+    mut opts: TrackOptions,
+) -> Result<(), String> {
+    if a.views.is_some() {
+        return Err("--retrack re-tracks a monocular track; leave out --views".into());
+    }
+    let old = Track::read(path, Some(model.hash())).map_err(|e| e.to_string())?;
+    let from = a.from.ok_or("--retrack needs --from FRAME")?;
+    let (first, last) = (a.first_frame, a.first_frame + frames.len() as i64 - 1);
+    let (lo, hi, direction) = match a.direction {
+        RetrackDirection::Forward => (from, a.to.unwrap_or(last), Direction::Forward),
+        RetrackDirection::Backward => (a.to.unwrap_or(first), from, Direction::Backward),
+        RetrackDirection::Between => {
+            let to = a.to.ok_or("--direction between needs --to FRAME")?;
+            (from.min(to), from.max(to), Direction::Between)
+        }
+    };
+    if lo > hi || lo < first || hi > last {
+        return Err(format!(
+            "frames {lo}–{hi} are not a range of the clip's frames {first}–{last}"
+        ));
+    }
+    let mut pins = old.pins.clone();
+    pins.append(&mut opts.pins);
+    opts.pins = pins;
+    let (i, j) = ((lo - first) as usize, (hi - first) as usize + 1);
+    let t0 = std::time::Instant::now();
+    let (mut t, timings) = retrack(
+        model,
+        &old,
+        &frames[i..j],
+        &mattes[i..j],
+        lo,
+        direction,
+        &opts,
+        &progress_line,
+    )
+    .map_err(|e| e.to_string())?;
+    smooth_frames(&mut t, lo..=hi, a.smooth);
+    t.write(&a.out).map_err(|e| e.to_string())?;
+    let n = j - i;
+    println!(
+        "{}",
+        serde_json::json!({
+            "out": a.out,
+            "frames": n,
+            "retracked": [lo, hi],
             "seconds": t0.elapsed().as_secs_f64(),
             "seconds_per_frame": t0.elapsed().as_secs_f64() / n as f64,
             "stages": timings,

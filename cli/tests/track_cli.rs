@@ -118,6 +118,50 @@ fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
         after < 0.8 * before,
         "pins at frame {frame}: {before} → {after} px"
     );
+    // Re-tracking the unpinned fit forward from the pinned frame fits the pins there and
+    // leaves the earlier frames as they were.
+    let fit = format!("{d}/fit.track");
+    let re = format!("{d}/retracked.track");
+    let out = track_clip(
+        d,
+        &[
+            "--retrack",
+            &fit,
+            "--from",
+            "5",
+            "--pins",
+            &pin_file,
+            "-o",
+            &re,
+        ],
+    );
+    assert_ok(&out);
+    let out = eval_clip(d, &re);
+    let ev_re: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let again = frame_error(&ev_re, frame);
+    println!("frame {frame} joint error re-tracked forward from it: {again:.2} px");
+    assert!(again < 0.8 * before, "--retrack: {before} → {again} px");
+    let (old, new) = (
+        Track::read(fit.as_ref(), None).unwrap(),
+        Track::read(re.as_ref(), None).unwrap(),
+    );
+    assert_eq!(old.frames[..4], new.frames[..4]);
+    assert_eq!(new.pins.len(), 7);
+    let out = track_clip(
+        d,
+        &[
+            "--retrack",
+            &fit,
+            "--from",
+            "5",
+            "--direction",
+            "between",
+            "-o",
+            &re,
+        ],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("needs --to FRAME"));
     // A vertex the model does not have is named.
     std::fs::write(
         &pin_file,
