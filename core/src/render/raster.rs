@@ -18,6 +18,15 @@ impl Window {
         self.x1 - self.x0
     }
 
+    pub fn height(&self) -> usize {
+        self.y1 - self.y0
+    }
+
+    /// Its pixel count: the length of buffers over it.
+    pub fn area(&self) -> usize {
+        self.width() * self.height()
+    }
+
     /// Pixel indices (rows of an image `stride` wide) of the window, row by row.
     pub fn pixels(&self, stride: usize) -> impl Iterator<Item = usize> + '_ {
         (self.y0..self.y1).flat_map(move |y| (self.x0..self.x1).map(move |x| y * stride + x))
@@ -121,7 +130,7 @@ pub fn rasterize(
     min_depth: f64,
 ) -> Visibility {
     let (corners, window) = corners(uvz, width, height, min_depth);
-    let n = window.width() * (window.y1 - window.y0);
+    let n = window.area();
     let mut vis = Visibility {
         width,
         height,
@@ -186,7 +195,7 @@ pub fn coverage(
     let mut cov = Coverage {
         width,
         window,
-        inside: vec![false; window.width() * (window.y1 - window.y0)],
+        inside: vec![false; window.area()],
     };
     scan(uvz, &corners, triangles, [width, height], &mut cov);
     cov

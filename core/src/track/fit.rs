@@ -238,7 +238,7 @@ impl NearestContour {
                 y1: 0,
             };
         }
-        let (w, h) = (window.width(), window.y1 - window.y0);
+        let (w, h) = (window.width(), window.height());
         let mut seed = vec![false; w * h];
         for &i in seeds {
             seed[(i / stride - window.y0) * w + (i % stride - window.x0)] = true;

@@ -96,6 +96,11 @@ fn dof_indices(chain: &Chain) -> Vec<usize> {
         .collect()
 }
 
+/// One chain of each left/right pair (arms, legs), whose [`swapped`] exchanges the pair.
+pub fn pairs() -> impl Iterator<Item = usize> {
+    (0..CHAINS.len()).filter(|&c| CHAINS[c].mirror > Some(c))
+}
+
 /// The pose with a chain's angles exchanged with its mirror chain's (legs or arms crossed
 /// over); sideways and twist angles change sign under the mirror. None for the torso.
 pub fn swapped(pose: &Pose, chain: usize) -> Option<Pose> {

@@ -74,6 +74,12 @@ pub enum TrackerError {
         view: usize,
         why: String,
     },
+    /// A single-view error (an empty matte, a size mismatch) of view `view` of a multi-view
+    /// clip.
+    InView {
+        view: usize,
+        error: Box<TrackerError>,
+    },
     /// A re-track ([`retrack::retrack`]) cannot start.
     Retrack {
         why: String,
@@ -85,11 +91,12 @@ impl TrackerError {
     fn in_view(self, view: usize) -> TrackerError {
         match self {
             TrackerError::BadView { .. }
+            | TrackerError::InView { .. }
             | TrackerError::BadPin { .. }
             | TrackerError::Retrack { .. } => self,
-            other => TrackerError::BadView {
+            other => TrackerError::InView {
                 view,
-                why: other.to_string(),
+                error: Box::new(other),
             },
         }
     }
@@ -111,6 +118,7 @@ impl std::fmt::Display for TrackerError {
             TrackerError::Aborted => write!(f, "tracking was aborted"),
             TrackerError::BadPin { index, why } => write!(f, "pin {index}: {why}"),
             TrackerError::BadView { view, why } => write!(f, "view {view}: {why}"),
+            TrackerError::InView { view, error } => write!(f, "view {view}: {error}"),
             TrackerError::Retrack { why } => write!(f, "cannot re-track: {why}"),
         }
     }
@@ -294,6 +302,30 @@ impl Clip<'_> {
             .collect()
     }
 
+    /// The better of fit `r` and local fits from the swaps of limb pairs `pairs` (a chain of
+    /// each), by the score: each swap is of `base`, or of the best fit so far without it.
+    fn refit_swaps(
+        &self,
+        at: &Refit,
+        mut r: fit::FitResult,
+        pairs: &[usize],
+        base: Option<&Pose>,
+    ) -> fit::FitResult {
+        let mut best = (at.score)(&r.pose);
+        for &c in pairs {
+            let Some(p) = global::swapped(base.unwrap_or(&r.pose), c) else {
+                continue;
+            };
+            let targets = self.targets(at.t, at.obs, at.anchored.then_some(&p));
+            let alt = fit::fit(self.model, at.shape, &p, &targets, &self.opts.fit, false);
+            let x = (at.score)(&alt.pose);
+            if x < best {
+                (r, best) = (alt, x);
+            }
+        }
+        r
+    }
+
     /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
     /// `prev`: the previous frame's model views, when there are some; `start` is then the pose
     /// predicted for this frame and anchors the smoothness prior.
@@ -318,6 +350,13 @@ impl Clip<'_> {
         let targets = self.targets(t, &obs, anchored.then_some(start));
         let rest = self.model.rest_shape(shape);
         let score = |p: &Pose| self.global_score(&rest, p, t, &obs, None);
+        let refit = Refit {
+            t,
+            shape,
+            obs: &obs,
+            anchored,
+            score: &score,
+        };
         let t0 = Instant::now();
         let mut r = fit::fit(self.model, shape, start, &targets, &self.opts.fit, false);
         // The user pins a frame typically where the track had a limb pair crossed over: pins
@@ -332,28 +371,9 @@ impl Clip<'_> {
                     .any(|&k| tri.iter().any(|&v| self.splits[k].moves(v)))
             })
         };
-        let pairs: Vec<usize> = (0..global::CHAINS.len())
-            .filter(|&c| global::CHAINS[c].mirror > Some(c) && pinned(c))
-            .collect();
-        if !pairs.is_empty() {
-            let mut best = score(&r.pose);
-            for c in pairs {
-                let Some(p) = global::swapped(start, c) else {
-                    continue;
-                };
-                let alt = fit::fit(
-                    self.model,
-                    shape,
-                    &p,
-                    &self.targets(t, &obs, anchored.then_some(&p)),
-                    &self.opts.fit,
-                    false,
-                );
-                let x = score(&alt.pose);
-                if x < best {
-                    (r, best) = (alt, x);
-                }
-            }
+        let pinned_pairs: Vec<usize> = global::pairs().filter(|&c| pinned(c)).collect();
+        if !pinned_pairs.is_empty() {
+            r = self.refit_swaps(&refit, r, &pinned_pairs, Some(start));
         }
         timings.local += t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
@@ -412,23 +432,10 @@ impl Clip<'_> {
             // local fit may cross a pair over (the left leg taking the right's place). Several
             // views tell the crossing apart once the pair is refitted from its swap; a single
             // view cannot without features, so monocular clips skip this.
-            let pairs = global::CHAINS
-                .iter()
-                .enumerate()
-                .filter(|(c, ch)| ch.mirror > Some(*c));
-            let mut current = score(&r.pose);
-            for (c, _) in pairs {
-                let Some(p) = global::swapped(&r.pose, c) else {
-                    continue;
-                };
-                let t3 = Instant::now();
-                let alt = fit::fit(self.model, shape, &p, &targets, &self.opts.fit, false);
-                timings.local += t3.elapsed().as_secs_f64();
-                let x = score(&alt.pose);
-                if x < current {
-                    (r, current) = (alt, x);
-                }
-            }
+            let t3 = Instant::now();
+            let pairs: Vec<usize> = global::pairs().collect();
+            r = self.refit_swaps(&refit, r, &pairs, None);
+            timings.local += t3.elapsed().as_secs_f64();
         }
         FrameFit {
             pose: r.pose,
@@ -614,6 +621,16 @@ impl Clip<'_> {
         };
         xor as f64 - bonus
     }
+}
+
+/// What a frame's refits are judged with: the frame, the shape, the features, whether the
+/// smoothness prior holds a fit near its start, and the global score.
+struct Refit<'a> {
+    t: usize,
+    shape: &'a [f64],
+    obs: &'a [Vec<SurfaceObs>],
+    anchored: bool,
+    score: &'a dyn Fn(&Pose) -> f64,
 }
 
 /// Most rounds of the keyframe shape solve with calibrated views, and the largest step

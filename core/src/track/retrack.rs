@@ -129,12 +129,26 @@ impl Run<'_> {
                 why: format!("frame {from} is not in the track: track it first"),
             })?
             .pose;
-        let (frames, mattes): (Vec<Gray>, Vec<Mask>) = (0..n)
-            .map(|k| {
-                let i = (number(k) - self.first_frame) as usize;
-                (self.frames[i].clone(), self.mattes[i].clone())
-            })
-            .unzip();
+        // Tracking index of clip frame `frame`, if re-tracked.
+        let tracking_index = |frame: i64| {
+            let k = match direction {
+                Direction::Backward => self.first_frame + n as i64 - 1 - frame,
+                _ => frame - self.first_frame,
+            };
+            (0..n as i64).contains(&k).then_some(k as usize)
+        };
+        // The frames in tracking order: a backward run tracks them reversed.
+        let reversed: (Vec<Gray>, Vec<Mask>);
+        let (frames, mattes) = match direction {
+            Direction::Backward => {
+                reversed = (
+                    self.frames.iter().rev().cloned().collect(),
+                    self.mattes.iter().rev().cloned().collect(),
+                );
+                (&reversed.0[..], &reversed.1[..])
+            }
+            _ => (self.frames, self.mattes),
+        };
         // The pins of the re-tracked frames, renumbered by tracking index (errors name the
         // track's own pin index).
         let (index, pins): (Vec<usize>, Vec<Pin>) = opts
@@ -142,7 +156,7 @@ impl Run<'_> {
             .iter()
             .enumerate()
             .filter_map(|(i, p)| {
-                let k = (0..n).find(|&k| number(k) == p.frame)?;
+                let k = tracking_index(p.frame)?;
                 Some((
                     i,
                     Pin {
@@ -163,7 +177,7 @@ impl Run<'_> {
             model,
             views: pins
                 .into_iter()
-                .map(|p| View::new(self.track.views[0].clone(), &frames, &mattes, p))
+                .map(|p| View::new(self.track.views[0].clone(), frames, mattes, p))
                 .collect(),
             splits: silhouette::splits(model),
             opts,
