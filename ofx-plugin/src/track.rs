@@ -572,26 +572,20 @@ impl Instance {
             ));
             Ok(())
         };
-        let nv = s.views.len();
+        // A re-track is monocular: it reads only view 1 (the tracker refuses a multi-view
+        // track before it fits anything).
+        let inputs = if old.is_some() {
+            &s.views[..1]
+        } else {
+            &s.views[..]
+        };
+        let nv = inputs.len();
         let mut views = Vec::with_capacity(nv);
-        for (i, v) in s.views.iter().enumerate() {
+        for (i, v) in inputs.iter().enumerate() {
             let span = (FETCH_SHARE * i as f64 / nv as f64, FETCH_SHARE / nv as f64);
             let Some(frames) = frames::fetch(v, (first, last), &bar, span)? else {
                 return cancelled();
             };
-            // Named here, in clip frames, for every view (the tracker counts from 0).
-            if let Some(i) = frames.1.iter().position(|m| m.area() == 0) {
-                let view = if nv > 1 {
-                    format!("{}: ", v.name)
-                } else {
-                    String::new()
-                };
-                return Err(ofx::Error::Msg(format!(
-                    "{view}frame {}: the matte is empty (no actor to track): check {}",
-                    first + i as i64,
-                    v.matte_name()
-                )));
-            }
             views.push(frames);
         }
         let (pins, links) = match &old {
@@ -615,7 +609,11 @@ impl Instance {
             Ok(t) => t,
             Err(TrackerError::Aborted) => return cancelled(),
             Err(e) => {
-                let names: Vec<&str> = s.views.iter().map(|v| v.name.as_str()).collect();
+                let names: Vec<(&str, String)> = s
+                    .views
+                    .iter()
+                    .map(|v| (v.name.as_str(), v.matte_name()))
+                    .collect();
                 return Err(ofx::Error::Msg(tracker_error(&e, first, &names)));
             }
         };
@@ -630,10 +628,24 @@ impl Instance {
 
     /// Clear Frame Pins: the track file without the pins of `frame`.
     fn clear_pins(&self, effect: Effect, frame: i64) -> ofx::Result<()> {
+        self.edit_track(effect, "clear the pins", |track| {
+            track.pins.retain(|p| !(p.frame == frame && p.view == 0));
+            Ok(())
+        })
+    }
+
+    /// Change the node's track file with `edit`: read it, edit it, write it atomically.
+    /// `doing` names the change in the error when there is no file to change.
+    fn edit_track(
+        &self,
+        effect: Effect,
+        doing: &str,
+        edit: impl FnOnce(&mut Track) -> ofx::Result<()>,
+    ) -> ofx::Result<()> {
         let path = Self::track_path(&effect.params()?)?;
         let mut track = Track::read(&path, Some(self.model.hash()))
-            .map_err(|e| ofx::Error::Msg(format!("cannot clear the pins: {e}")))?;
-        track.pins.retain(|p| !(p.frame == frame && p.view == 0));
+            .map_err(|e| ofx::Error::Msg(format!("cannot {doing}: {e}")))?;
+        edit(&mut track)?;
         track
             .write(&path)
             .map_err(|e| ofx::Error::Msg(format!("cannot write the track file: {e}")))
@@ -661,15 +673,31 @@ fn between_pins(track: &Track, (first, last): (i64, i64), at: i64) -> (i64, i64)
     (a, b)
 }
 
-/// A tracker error with clip frame numbers (the tracker counts from 0).
-fn tracker_error(e: &TrackerError, first: i64, views: &[&str]) -> String {
+/// A tracker error with clip frame numbers (the tracker counts from 0), naming the view by its
+/// input: `views` holds each view's input name and where its matte is.
+fn tracker_error(e: &TrackerError, first: i64, views: &[(&str, String)]) -> String {
     match e {
         TrackerError::BadView { view, why } => match views.get(*view) {
-            Some(name) => format!("{name}: {why}"),
+            Some((name, _)) => format!("{name}: {why}"),
             None => e.to_string(),
         },
+        TrackerError::InView { view, error } => match views.get(*view) {
+            Some((name, matte)) => format!("{name}: {}", frame_error(error, first, matte)),
+            None => e.to_string(),
+        },
+        e => frame_error(
+            e,
+            first,
+            views.first().map_or("the matte", |v| v.1.as_str()),
+        ),
+    }
+}
+
+/// A single view's tracker error in clip frames; `matte` says where its matte is.
+fn frame_error(e: &TrackerError, first: i64, matte: &str) -> String {
+    match e {
         TrackerError::EmptyMatte { index } => format!(
-            "frame {}: the matte is empty (no actor to track): check the Matte input's alpha",
+            "frame {}: the matte is empty (no actor to track): check {matte}",
             first + *index as i64
         ),
         TrackerError::SizeMismatch { index } => format!(
@@ -746,15 +774,27 @@ mod tests {
 
     #[test]
     fn tracker_errors_name_clip_frames() {
-        let e = tracker_error(&TrackerError::EmptyMatte { index: 2 }, 11, &["Source"]);
+        let mono = [("Source", "the Matte input's alpha".to_string())];
+        let e = tracker_error(&TrackerError::EmptyMatte { index: 2 }, 11, &mono);
         assert!(e.starts_with("frame 13: the matte is empty"), "{e}");
-        let e = tracker_error(&TrackerError::SizeMismatch { index: 0 }, -4, &["Source"]);
+        assert!(e.ends_with("check the Matte input's alpha"), "{e}");
+        let e = tracker_error(&TrackerError::SizeMismatch { index: 0 }, -4, &mono);
         assert!(e.starts_with("frame -4:"), "{e}");
+        let views = [mono[0].clone(), ("View 2", "View 2's alpha".to_string())];
         let bad = TrackerError::BadView {
             view: 1,
             why: "frames are 96×64, the camera expects 48×32".into(),
         };
-        let e = tracker_error(&bad, 1, &["Source", "View 2"]);
+        let e = tracker_error(&bad, 1, &views);
         assert_eq!(e, "View 2: frames are 96×64, the camera expects 48×32");
+        let empty = TrackerError::InView {
+            view: 1,
+            error: Box::new(TrackerError::EmptyMatte { index: 3 }),
+        };
+        let e = tracker_error(&empty, 10, &views);
+        assert_eq!(
+            e,
+            "View 2: frame 13: the matte is empty (no actor to track): check View 2's alpha"
+        );
     }
 }

@@ -151,23 +151,20 @@ impl State {
         let f = Frame::of(in_args)?;
         let pen = in_args.get_doubles::<2>(k::kOfxInteractPropPenPosition)?;
         with_instance_data(f.effect, |i: &Instance| {
-            let path = Instance::track_path(&f.effect.params()?)?;
-            let mut track = Track::read(&path, Some(i.model.hash()))
-                .map_err(|e| ofx::Error::Msg(format!("cannot add the pin: {e}")))?;
-            let Some(canvas) = f.canvas(&track, 0)? else {
-                return Ok(());
-            };
-            track
-                .pins
-                .retain(|p| !(p.frame == drag.frame && p.view == 0 && p.vertex == drag.vertex));
-            track.pins.push(Pin {
-                frame: drag.frame,
-                view: 0,
-                vertex: drag.vertex,
-                image: canvas.to_image(pen),
-            });
-            track.write(&path).map_err(|e| {
-                ofx::Error::Msg(format!("cannot write the pin to the track file: {e}"))
+            i.edit_track(f.effect, "add the pin", |track| {
+                let canvas = f
+                    .canvas(track, 0)?
+                    .ok_or_else(|| ofx::Error::Msg("the track has no view".into()))?;
+                track
+                    .pins
+                    .retain(|p| !(p.frame == drag.frame && p.view == 0 && p.vertex == drag.vertex));
+                track.pins.push(Pin {
+                    frame: drag.frame,
+                    view: 0,
+                    vertex: drag.vertex,
+                    image: canvas.to_image(pen),
+                });
+                Ok(())
             })
         })?;
         interact.redraw()?;
