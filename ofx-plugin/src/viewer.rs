@@ -82,7 +82,9 @@ impl Drawing {
             canvas.to_canonical([q[0], q[1]])
         };
         let [w, h] = cam.image_size().map(|v| v as usize);
-        let sil = render::silhouette(model, &ft.pose, &track.shape, cam);
+        // The silhouette of the same posed vertices (not posed again for it).
+        let uvz = render::project(cam, &posed.vertices);
+        let sil = render::rasterize_view(cam, &uvz, &model.triangles).mask();
         let outline = outline(&sil, w, h)
             .into_iter()
             .map(|p| canvas.to_canonical(p))
