@@ -148,19 +148,29 @@ impl Target for Visibility {
         self.window
     }
 
+    /// Finds the row's covered run first, without a branch per pixel (whether a centre is
+    /// inside is unpredictable), then divides and depth-tests only there.
     #[inline(always)]
-    fn settled(&self, _: usize) -> bool {
-        false
-    }
-
-    #[inline(always)]
-    fn draw(&mut self, ti: usize, i: usize, e: [f64; 3], area: f64, z: [f64; 3]) {
-        let (w0, w1, w2) = (e[0] / area, e[1] / area, e[2] / area);
-        let z = w0 * z[0] + w1 * z[1] + w2 * z[2];
-        if z < self.depth[i] {
-            self.depth[i] = z;
-            self.triangle[i] = ti as u32;
-            self.bary[i] = [w1 as f32, w2 as f32];
+    fn row(&mut self, ti: usize, row: &Row, xs: [usize; 2], tri: &Triangle) {
+        let (mut lo, mut hi) = (usize::MAX, 0);
+        for x in xs[0]..=xs[1] {
+            let inside = tri.covers(tri.edges(x as f64 + 0.5, row.py));
+            lo = if inside { lo.min(x) } else { lo };
+            hi = if inside { x } else { hi };
+        }
+        for x in lo..=hi {
+            let e = tri.edges(x as f64 + 0.5, row.py);
+            if !tri.covers(e) {
+                continue;
+            }
+            let i = row.index(x);
+            let (w0, w1, w2) = (e[0] / tri.area, e[1] / tri.area, e[2] / tri.area);
+            let z = w0 * tri.v[0][2] + w1 * tri.v[1][2] + w2 * tri.v[2][2];
+            if z < self.depth[i] {
+                self.depth[i] = z;
+                self.triangle[i] = ti as u32;
+                self.bary[i] = [w1 as f32, w2 as f32];
+            }
         }
     }
 }
@@ -206,15 +216,12 @@ impl Target for Coverage {
         self.window
     }
 
-    /// A covered pixel stays covered: later triangles need not test it.
+    /// Without a branch per pixel: whether a centre is inside is unpredictable.
     #[inline(always)]
-    fn settled(&self, i: usize) -> bool {
-        self.inside[i]
-    }
-
-    #[inline(always)]
-    fn draw(&mut self, _: usize, i: usize, _: [f64; 3], _: f64, _: [f64; 3]) {
-        self.inside[i] = true;
+    fn row(&mut self, _: usize, row: &Row, xs: [usize; 2], tri: &Triangle) {
+        for x in xs[0]..=xs[1] {
+            self.inside[row.index(x)] |= tri.covers(tri.edges(x as f64 + 0.5, row.py));
+        }
     }
 }
 
@@ -222,10 +229,53 @@ impl Target for Coverage {
 /// clipped to it.
 trait Target {
     fn window(&self) -> Window;
-    /// Whether pixel i is final, whatever covers it later.
-    fn settled(&self, i: usize) -> bool;
-    /// Triangle `ti` covers pixel i: its edge values, signed area and vertex depths.
-    fn draw(&mut self, ti: usize, i: usize, e: [f64; 3], area: f64, z: [f64; 3]);
+    /// Draws triangle `ti` over the pixels xs[0]..=xs[1] (image columns) of a row.
+    fn row(&mut self, ti: usize, row: &Row, xs: [usize; 2], tri: &Triangle);
+}
+
+/// An image row within a target's window: where it starts in the buffers, the window's first
+/// column, and the height of the row's pixel centres.
+struct Row {
+    start: usize,
+    x0: usize,
+    py: f64,
+}
+
+impl Row {
+    /// Buffer index of image column x.
+    #[inline(always)]
+    fn index(&self, x: usize) -> usize {
+        self.start + x - self.x0
+    }
+}
+
+/// A drawable triangle: its projected corners and signed area.
+struct Triangle {
+    v: [[f64; 3]; 3],
+    area: f64,
+}
+
+impl Triangle {
+    /// The edge functions at a point: e_i is twice the signed area the point spans with the
+    /// edge opposite corner i, so the barycentric weights are e_i / area.
+    #[inline(always)]
+    fn edges(&self, x: f64, y: f64) -> [f64; 3] {
+        let [a, b, c] = self.v;
+        [edge(b, c, x, y), edge(c, a, x, y), edge(a, b, x, y)]
+    }
+
+    /// Whether the point with edge values `e` is inside or on an edge: every w_i = e_i / area
+    /// ≥ 0, tested without dividing (bitwise `&`, so no branch).
+    #[inline(always)]
+    fn covers(&self, e: [f64; 3]) -> bool {
+        let s = self.area.signum();
+        (e[0] * s >= 0.0) & (e[1] * s >= 0.0) & (e[2] * s >= 0.0)
+    }
+}
+
+#[inline(always)]
+fn edge(a: [f64; 3], b: [f64; 3], x: f64, y: f64) -> f64 {
+    (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0])
 }
 
 /// A projected vertex as the scan sees it: whether triangles through it are drawn, and the
@@ -279,7 +329,7 @@ fn corners(uvz: &[[f64; 3]], width: usize, height: usize, min_depth: f64) -> (Ve
 }
 
 /// Draws every pixel centre inside or on the edge of each drawable triangle into `target`,
-/// in triangle order, skipping pixels it has settled.
+/// in triangle order.
 #[inline(always)]
 fn scan(
     uvz: &[[f64; 3]],
@@ -289,9 +339,6 @@ fn scan(
     target: &mut impl Target,
 ) {
     let window = target.window();
-    let edge = |a: [f64; 3], b: [f64; 3], x: f64, y: f64| {
-        (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0])
-    };
     for (ti, t) in triangles.iter().enumerate() {
         let [ca, cb, cc] = t.map(|i| corners[i as usize]);
         if !(ca.drawn && cb.drawn && cc.drawn) {
@@ -315,29 +362,22 @@ fn scan(
         if x0 > x1 || y0 > y1 {
             continue;
         }
-        let [a, b, c] = t.map(|i| uvz[i as usize]);
-        let area = edge(a, b, c[0], c[1]);
-        if area == 0.0 {
+        let v = t.map(|i| uvz[i as usize]);
+        let tri = Triangle {
+            v,
+            area: edge(v[0], v[1], v[2][0], v[2][1]),
+        };
+        if tri.area == 0.0 {
             continue;
         }
-        // w_i = e_i / area ≥ 0 exactly when e_i · sign(area) ≥ 0, so callers divide only
-        // for covered pixels.
-        let sign = area.signum();
+        let xs = [x0 as usize, x1 as usize];
         for y in y0 as usize..=y1 as usize {
-            let py = y as f64 + 0.5;
-            let row = (y - window.y0) * window.width();
-            for x in x0 as usize..=x1 as usize {
-                let i = row + x - window.x0;
-                if target.settled(i) {
-                    continue;
-                }
-                let px = x as f64 + 0.5;
-                let (e0, e1, e2) = (edge(b, c, px, py), edge(c, a, px, py), edge(a, b, px, py));
-                if e0 * sign < 0.0 || e1 * sign < 0.0 || e2 * sign < 0.0 {
-                    continue;
-                }
-                target.draw(ti, i, [e0, e1, e2], area, [a[2], b[2], c[2]]);
-            }
+            let row = Row {
+                start: (y - window.y0) * window.width(),
+                x0: window.x0,
+                py: y as f64 + 0.5,
+            };
+            target.row(ti, &row, xs, &tri);
         }
     }
 }
@@ -398,5 +438,77 @@ mod tests {
         assert_eq!(vis.depth(8 + 1), 1.0);
         let clipped = rasterize(&v, &[[0, 1, 2], [3, 4, 5]], 8, 8, 2.0);
         assert_eq!(clipped.triangle(8 + 1), 0);
+    }
+
+    /// Every pixel against every triangle, as the module doc defines it.
+    fn reference(uvz: &[[f64; 3]], tris: &[[u32; 3]], w: usize, h: usize) -> Vec<(u32, [f32; 2])> {
+        let mut out = vec![(NO_TRIANGLE, [0.0; 2]); w * h];
+        let mut depth = vec![f64::INFINITY; w * h];
+        for (ti, t) in tris.iter().enumerate() {
+            let [a, b, c] = t.map(|i| uvz[i as usize]);
+            let area = edge(a, b, c[0], c[1]);
+            if area == 0.0 {
+                continue;
+            }
+            for (i, d) in depth.iter_mut().enumerate() {
+                let (x, y) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                let e = [edge(b, c, x, y), edge(c, a, x, y), edge(a, b, x, y)];
+                if e.iter().any(|&e| e * area.signum() < 0.0) {
+                    continue;
+                }
+                let wgt = e.map(|e| e / area);
+                let z = wgt[0] * a[2] + wgt[1] * b[2] + wgt[2] * c[2];
+                if z < *d {
+                    *d = z;
+                    out[i] = (ti as u32, [wgt[1] as f32, wgt[2] as f32]);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn scans_match_testing_every_pixel_against_every_triangle() {
+        // Small triangles of both windings on a quarter-pixel grid, so many pixel centres
+        // fall exactly on edges and corners, partly outside the image.
+        let (w, h) = (23, 17);
+        let mut rng = 12345u64;
+        let mut next = |n: u64| {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng >> 33) % n
+        };
+        for _ in 0..40 {
+            let uvz: Vec<[f64; 3]> = (0..60)
+                .map(|_| {
+                    let mut q = |n| next(n) as f64 / 4.0 - 2.0;
+                    [q(4 * 27), q(4 * 21), q(40)]
+                })
+                .collect();
+            let tris: Vec<[u32; 3]> = (0..40)
+                .map(|_| {
+                    let a = next(60) as u32;
+                    [
+                        a,
+                        (a + 1 + next(3) as u32) % 60,
+                        (a + 4 + next(3) as u32) % 60,
+                    ]
+                })
+                .collect();
+            let want = reference(&uvz, &tris, w, h);
+            let vis = rasterize(&uvz, &tris, w, h, f64::NEG_INFINITY);
+            let cov = coverage(&uvz, &tris, w, h, f64::NEG_INFINITY);
+            let covered: Vec<usize> = cov.covered().collect();
+            for (i, &(t, b)) in want.iter().enumerate() {
+                assert_eq!(vis.triangle(i), t, "pixel {i}");
+                assert_eq!(vis.bary(i), b, "pixel {i}");
+                assert_eq!(
+                    covered.binary_search(&i).is_ok(),
+                    t != NO_TRIANGLE,
+                    "pixel {i}"
+                );
+            }
+        }
     }
 }

@@ -44,23 +44,40 @@ pub fn feature_transform(seed: &[bool], w: usize, h: usize) -> (Vec<f32>, Vec<u3
     let n = w.max(h);
     let (mut f, mut d) = (vec![0f64; n], vec![0f64; n]);
     let (mut arg, mut v, mut z) = (vec![0u32; n], vec![0usize; n], vec![0f64; n + 1]);
-    // Columns: squared distance to the nearest seed in the same column, and its row.
+    // Columns: squared distance to the nearest seed in the same column, and its row. For a
+    // 0 / ∞ function the 1-D transform is the nearest seed, ties going to the upper one: one
+    // scan down records the nearest seed above, one scan up picks between it and the one below
+    // (row by row, so the scans read memory in order).
+    const NONE: u32 = u32::MAX;
     let mut col_d = vec![FAR; w * h];
-    let mut col_row = vec![0u32; w * h];
-    for x in 0..w {
-        for y in 0..h {
-            f[y] = if seed[y * w + x] { 0.0 } else { FAR };
+    let mut col_row = vec![NONE; w * h];
+    let mut last = vec![NONE; w];
+    for y in 0..h {
+        for (l, &s) in last.iter_mut().zip(&seed[y * w..(y + 1) * w]) {
+            if s {
+                *l = y as u32;
+            }
         }
-        edt_1d(
-            &f[..h],
-            &mut d[..h],
-            &mut arg[..h],
-            &mut v[..h],
-            &mut z[..h + 1],
-        );
-        for y in 0..h {
-            col_d[y * w + x] = d[y];
-            col_row[y * w + x] = arg[y];
+        col_row[y * w..(y + 1) * w].copy_from_slice(&last);
+    }
+    last.fill(NONE);
+    let gap = |y: usize, p: u32| (y as i64 - p as i64).abs();
+    for y in (0..h).rev() {
+        let row = y * w..(y + 1) * w;
+        let cells = col_row[row.clone()].iter_mut().zip(&mut col_d[row.clone()]);
+        for ((l, &s), (nearest, d)) in last.iter_mut().zip(&seed[row]).zip(cells) {
+            if s {
+                *l = y as u32;
+            }
+            let p = match (*nearest, *l) {
+                (NONE, NONE) => continue,
+                (NONE, below) => below,
+                (above, NONE) => above,
+                (above, below) if gap(y, above) <= gap(y, below) => above,
+                (_, below) => below,
+            };
+            *nearest = p;
+            *d = (gap(y, p) * gap(y, p)) as f64;
         }
     }
     let mut dist = vec![f32::INFINITY; w * h];
