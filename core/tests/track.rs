@@ -321,3 +321,75 @@ fn the_picked_vertex_is_on_the_visible_surface_under_the_pen() {
     // Away from the body nothing is picked.
     assert_eq!(pick_vertex(m, &pose, shape, cam, [2.0, 2.0], 8.0), None);
 }
+
+/// The twist prior: silhouettes hardly see rotations about the vertical through the spine,
+/// shoulders and hips, and without the prior the fit trades them against the root (the pelvis
+/// turned, the hips twisted back). Four calibrated views of a jog, with and without it.
+#[test]
+fn the_twist_prior_keeps_the_pelvis_facing_the_right_way() {
+    use bodyreshape_core::eval::accuracy_3d;
+    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+    use bodyreshape_core::track::{
+        image::Gray, mask::Mask, track_views, CalibratedView, TrackOptions,
+    };
+    let m = model();
+    let (w, h, n) = (320, 180, 12);
+    let opts = SynthOptions {
+        motion: Motion::Jog,
+        views: 4,
+        frames: n,
+        width: w,
+        height: h,
+        mask_noise: 1.5,
+        ..Default::default()
+    };
+    let scene = Scene::new(m, &opts).unwrap();
+    let truth = scene.track();
+    let clips: Vec<(Vec<Gray>, Vec<Mask>)> = (0..4)
+        .map(|v| {
+            (0..n)
+                .map(|i| {
+                    let r = scene.render(i, v);
+                    (
+                        Gray::from_rgb8(w, h, &r.rgb),
+                        Mask::from_alpha(w, h, &r.mask),
+                    )
+                })
+                .unzip()
+        })
+        .collect();
+    let views: Vec<CalibratedView> = clips
+        .iter()
+        .zip(&scene.cameras)
+        .map(|((frames, mattes), camera)| CalibratedView {
+            camera: camera.clone(),
+            frames,
+            mattes,
+        })
+        .collect();
+    let run = |w_twist: f64| {
+        let mut o = TrackOptions::default();
+        o.fit.w_twist = w_twist;
+        let (t, _) = track_views(m, &views, truth.first_frame, 25.0, &o, &|_, _, _| true).unwrap();
+        let yaw = Pose::dof("root.ry").unwrap();
+        let worst_yaw = t
+            .frames
+            .iter()
+            .zip(&truth.frames)
+            .map(|(a, b)| (a.pose.0[yaw] - b.pose.0[yaw]).abs().to_degrees())
+            .fold(0.0, f64::max);
+        (accuracy_3d(m, &t, &truth).unwrap().joint_mean_cm, worst_yaw)
+    };
+    let (with, yaw_with) = run(TrackOptions::default().fit.w_twist);
+    let (without, yaw_without) = run(0.0);
+    println!(
+        "4-view jog: 3D joint error {without:.2} cm → {with:.2} cm with the twist prior; \
+         worst pelvis yaw error {yaw_without:.1}° → {yaw_with:.1}°"
+    );
+    // Measured: 7.85 → 4.26 cm, 22.8° → 9.5°.
+    assert!(with < 5.0 && with < 0.7 * without, "{without} → {with} cm");
+    assert!(
+        yaw_with < 12.0 && yaw_with < 0.6 * yaw_without,
+        "{yaw_without}° → {yaw_with}°"
+    );
+}

@@ -422,8 +422,8 @@ fn canonical(c: &Clip, p: [f64; 2]) -> [f64; 2] {
     [p[0], c.height as f64 - p[1]]
 }
 
-/// A 12-frame 320×180 jog with noisy mattes whose automatic track gets a leg wrong at frame 5
-/// (18 px mean, 62 px worst joint error).
+/// A 12-frame 320×180 jog with noisy mattes whose automatic track starts with the legs
+/// crossed over (frames 1–5; ankles 45–57 px off).
 fn jog() -> &'static Clip {
     use bodyreshape_core::synth::{motion::Motion, SynthOptions};
     static C: OnceLock<Clip> = OnceLock::new();
@@ -434,9 +434,10 @@ fn jog() -> &'static Clip {
             width: 320,
             height: 180,
             mask_noise: 1.5,
+            seed: 4,
             ..SynthOptions::default()
         };
-        clip::views("track-jog", &opts).swap_remove(0)
+        clip::views("track-jog-4", &opts).swap_remove(0)
     })
 }
 

@@ -35,6 +35,9 @@ pub struct FitSettings {
     /// to the data whatever the image size).
     pub w_smooth: f64,
     pub w_shape_prior: f64,
+    /// Residual per radian of the [`TWISTS`] away from none, per square root of the number of
+    /// silhouette residuals.
+    pub w_twist: f64,
     /// Correspondences farther than this (pixels) are ignored.
     pub max_distance: f64,
 }
@@ -49,6 +52,7 @@ impl Default for FitSettings {
             w_pin: 5.0,
             w_smooth: 1.0,
             w_shape_prior: 3.0,
+            w_twist: 2.0,
             max_distance: 80.0,
         }
     }
@@ -401,7 +405,16 @@ fn add_view(
     view
 }
 
-/// Priors: smoothness to the previous frame, shape Mahalanobis.
+/// The rotations about the vertical axis the twist prior holds near none.
+pub const TWISTS: [&str; 5] = [
+    "spine.y",
+    "l_shoulder.y",
+    "r_shoulder.y",
+    "l_hip.y",
+    "r_hip.y",
+];
+
+/// Priors: smoothness to the previous frame, twists, shape Mahalanobis.
 fn add_priors(
     ne: &mut Normal,
     pose: &Pose,
@@ -430,6 +443,17 @@ fn add_priors(
             let diff = pose.0[d] - prev.0[d];
             ne.add(wgt * diff, &j);
         }
+    }
+    // Twists: silhouettes hardly see a rotation about the vertical through the spine, a
+    // shoulder or a hip, and trade it between the root and the limbs (a pelvis turned one way,
+    // both legs twisted back); held near none unless the data say otherwise.
+    let data = (ne.sil_n.max(1) as f64).sqrt();
+    for name in TWISTS {
+        let d = Pose::dof(name).expect("known DOF");
+        let wgt = s.w_twist * data;
+        let mut j = vec![0.0; np];
+        j[d] = wgt;
+        ne.add(wgt * pose.0[d], &j);
     }
     if with_shape {
         for k in 0..m {
