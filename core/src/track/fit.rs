@@ -432,8 +432,8 @@ fn add_priors(
         Camera::ScaledOrthographic { scale, .. } => *scale,
         Camera::Perspective { k, .. } => k[0][0] / 4.0,
     };
+    let data = (ne.sil_n.max(1) as f64).sqrt();
     if let Some(prev) = first.previous {
-        let data = (ne.sil_n.max(1) as f64).sqrt();
         for d in 0..POSE_DOFS {
             // Root translation in pixels, at a third of the angular weight.
             let unit = if d < 3 { scale / 3.0 } else { 1.0 };
@@ -447,7 +447,6 @@ fn add_priors(
     // Twists: silhouettes hardly see a rotation about the vertical through the spine, a
     // shoulder or a hip, and trade it between the root and the limbs (a pelvis turned one way,
     // both legs twisted back); held near none unless the data say otherwise.
-    let data = (ne.sil_n.max(1) as f64).sqrt();
     for name in TWISTS {
         let d = Pose::dof(name).expect("known DOF");
         let wgt = s.w_twist * data;
