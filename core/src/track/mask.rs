@@ -41,9 +41,6 @@ fn edt_1d(f: &[f64], d: &mut [f64], arg: &mut [u32], v: &mut [usize], z: &mut [f
 /// Euclidean distance from every pixel to the nearest seed pixel, and that seed's index
 /// (`u32::MAX` when there are no seeds).
 pub fn feature_transform(seed: &[bool], w: usize, h: usize) -> (Vec<f32>, Vec<u32>) {
-    let n = w.max(h);
-    let (mut f, mut d) = (vec![0f64; n], vec![0f64; n]);
-    let (mut arg, mut v, mut z) = (vec![0u32; n], vec![0usize; n], vec![0f64; n + 1]);
     // Columns: squared distance to the nearest seed in the same column, and its row. For a
     // 0 / ∞ function the 1-D transform is the nearest seed, ties going to the upper one: one
     // scan down records the nearest seed above, one scan up picks between it and the one below
@@ -80,17 +77,17 @@ pub fn feature_transform(seed: &[bool], w: usize, h: usize) -> (Vec<f32>, Vec<u3
             *d = (gap(y, p) * gap(y, p)) as f64;
         }
     }
+    // Rows: the 1-D transform of the column distances.
+    let (mut d, mut arg, mut v, mut z) = (
+        vec![0f64; w],
+        vec![0u32; w],
+        vec![0usize; w],
+        vec![0f64; w + 1],
+    );
     let mut dist = vec![f32::INFINITY; w * h];
     let mut nearest = vec![u32::MAX; w * h];
     for y in 0..h {
-        f[..w].copy_from_slice(&col_d[y * w..(y + 1) * w]);
-        edt_1d(
-            &f[..w],
-            &mut d[..w],
-            &mut arg[..w],
-            &mut v[..w],
-            &mut z[..w + 1],
-        );
+        edt_1d(&col_d[y * w..(y + 1) * w], &mut d, &mut arg, &mut v, &mut z);
         for x in 0..w {
             if d[x] < FAR / 2.0 {
                 let sx = arg[x] as usize;
