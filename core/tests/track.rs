@@ -2,8 +2,11 @@
 
 mod common;
 
+use bodyreshape_core::camera::Camera;
 use bodyreshape_core::model::{Pose, DOFS, POSE_DOFS};
 use bodyreshape_core::track::kinematics::{apply_step, Kinematics};
+use bodyreshape_core::track::{image::Gray, mask::Mask, track_views, CalibratedView, TrackOptions};
+use bodyreshape_core::trackfile::Track;
 use common::model;
 
 #[test]
@@ -102,9 +105,6 @@ fn prediction_continues_a_turn_and_damps_the_limbs() {
 #[test]
 fn calibrated_views_that_do_not_fit_are_named() {
     use bodyreshape_core::synth::{Scene, SynthOptions};
-    use bodyreshape_core::track::{
-        image::Gray, mask::Mask, track_views, CalibratedView, TrackOptions,
-    };
     let m = model();
     let (w, h) = (96, 64);
     let opts = SynthOptions {
@@ -173,7 +173,7 @@ fn calibrated_views_that_do_not_fit_are_named() {
 fn retracking_replaces_one_side_of_the_start_frame_only() {
     use bodyreshape_core::synth::{Scene, SynthOptions};
     use bodyreshape_core::track::retrack::{retrack, Direction};
-    use bodyreshape_core::track::{image::Gray, mask::Mask, track, TrackOptions};
+    use bodyreshape_core::track::track;
     let m = model();
     let (w, h, n) = (160, 90, 6);
     let opts = SynthOptions {
@@ -322,74 +322,122 @@ fn the_picked_vertex_is_on_the_visible_surface_under_the_pen() {
     assert_eq!(pick_vertex(m, &pose, shape, cam, [2.0, 2.0], 8.0), None);
 }
 
-/// The twist prior: silhouettes hardly see rotations about the vertical through the spine,
-/// shoulders and hips, and without the prior the fit trades them against the root (the pelvis
-/// turned, the hips twisted back). Four calibrated views of a jog, with and without it.
-#[test]
-fn the_twist_prior_keeps_the_pelvis_facing_the_right_way() {
-    use bodyreshape_core::eval::accuracy_3d;
-    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
-    use bodyreshape_core::track::{
-        image::Gray, mask::Mask, track_views, CalibratedView, TrackOptions,
-    };
-    let m = model();
-    let (w, h, n) = (320, 180, 12);
-    let opts = SynthOptions {
-        motion: Motion::Jog,
-        views: 4,
-        frames: n,
-        width: w,
-        height: h,
-        mask_noise: 1.5,
-        ..Default::default()
-    };
-    let scene = Scene::new(m, &opts).unwrap();
-    let truth = scene.track();
-    let clips: Vec<(Vec<Gray>, Vec<Mask>)> = (0..4)
-        .map(|v| {
-            (0..n)
-                .map(|i| {
-                    let r = scene.render(i, v);
-                    (
-                        Gray::from_rgb8(w, h, &r.rgb),
-                        Mask::from_alpha(w, h, &r.mask),
-                    )
-                })
-                .unzip()
-        })
-        .collect();
-    let views: Vec<CalibratedView> = clips
-        .iter()
-        .zip(&scene.cameras)
-        .map(|((frames, mattes), camera)| CalibratedView {
-            camera: camera.clone(),
-            frames,
-            mattes,
-        })
-        .collect();
-    let run = |w_twist: f64| {
-        let mut o = TrackOptions::default();
-        o.fit.w_twist = w_twist;
-        let (t, _) = track_views(m, &views, truth.first_frame, 25.0, &o, &|_, _, _| true).unwrap();
-        let yaw = Pose::dof("root.ry").unwrap();
-        let worst_yaw = t
-            .frames
+/// A 12-frame 320×180 jog seen by four calibrated views, with 1.5 px of matte noise, and its
+/// truth; `track` tracks it with options changed by `change`.
+struct FourViewJog {
+    truth: Track,
+    cameras: Vec<Camera>,
+    clips: Vec<(Vec<Gray>, Vec<Mask>)>,
+}
+
+impl FourViewJog {
+    fn new() -> Self {
+        use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+        let (w, h, n) = (320, 180, 12);
+        let opts = SynthOptions {
+            motion: Motion::Jog,
+            views: 4,
+            frames: n,
+            width: w,
+            height: h,
+            mask_noise: 1.5,
+            ..Default::default()
+        };
+        let scene = Scene::new(model(), &opts).unwrap();
+        let clips = (0..4)
+            .map(|v| {
+                (0..n)
+                    .map(|i| {
+                        let r = scene.render(i, v);
+                        (
+                            Gray::from_rgb8(w, h, &r.rgb),
+                            Mask::from_alpha(w, h, &r.mask),
+                        )
+                    })
+                    .unzip()
+            })
+            .collect();
+        FourViewJog {
+            truth: scene.track(),
+            cameras: scene.cameras.clone(),
+            clips,
+        }
+    }
+
+    fn track(&self, change: impl Fn(&mut TrackOptions)) -> Track {
+        let views: Vec<CalibratedView> = self
+            .clips
             .iter()
-            .zip(&truth.frames)
+            .zip(&self.cameras)
+            .map(|((frames, mattes), camera)| CalibratedView {
+                camera: camera.clone(),
+                frames,
+                mattes,
+            })
+            .collect();
+        let mut o = TrackOptions::default();
+        change(&mut o);
+        let first = self.truth.first_frame;
+        track_views(model(), &views, first, 25.0, &o, &|_, _, _| true)
+            .unwrap()
+            .0
+    }
+
+    fn joint_error_cm(&self, t: &Track) -> f64 {
+        bodyreshape_core::eval::accuracy_3d(model(), t, &self.truth)
+            .unwrap()
+            .joint_mean_cm
+    }
+}
+
+/// The twist prior: silhouettes hardly see rotations about the vertical through the spine,
+/// shoulders and hips, and without the prior the fit trades them against the root and the
+/// limbs' bends (a thigh twisted in place of a hip swing, the pelvis turned and the hips
+/// twisted back). Four calibrated views of a jog, with and without it.
+#[test]
+fn the_twist_prior_keeps_the_spine_and_limbs_from_twisting() {
+    use bodyreshape_core::track::fit::TWISTS;
+    let jog = FourViewJog::new();
+    let twists: Vec<usize> = TWISTS.iter().map(|n| Pose::dof(n).unwrap()).collect();
+    let yaw = Pose::dof("root.ry").unwrap();
+    let run = |w_twist: f64| {
+        let t = jog.track(|o| o.fit.w_twist = w_twist);
+        let pairs = || t.frames.iter().zip(&jog.truth.frames);
+        let worst_yaw = pairs()
             .map(|(a, b)| (a.pose.0[yaw] - b.pose.0[yaw]).abs().to_degrees())
             .fold(0.0, f64::max);
-        (accuracy_3d(m, &t, &truth).unwrap().joint_mean_cm, worst_yaw)
+        let twist = pairs()
+            .flat_map(|(a, b)| twists.iter().map(|&d| (a.pose.0[d] - b.pose.0[d]).abs()))
+            .sum::<f64>()
+            .to_degrees()
+            / (t.frames.len() * twists.len()) as f64;
+        (jog.joint_error_cm(&t), twist, worst_yaw)
     };
-    let (with, yaw_with) = run(TrackOptions::default().fit.w_twist);
-    let (without, yaw_without) = run(0.0);
+    let (with, twist_with, yaw_with) = run(TrackOptions::default().fit.w_twist);
+    let (without, twist_without, yaw_without) = run(0.0);
     println!(
-        "4-view jog: 3D joint error {without:.2} cm → {with:.2} cm with the twist prior; \
-         worst pelvis yaw error {yaw_without:.1}° → {yaw_with:.1}°"
+        "4-view jog: 3D joint error {without:.2} cm → {with:.2} cm with the twist prior; mean \
+         twist error {twist_without:.1}° → {twist_with:.1}°; worst pelvis yaw error \
+         {yaw_without:.1}° → {yaw_with:.1}°"
     );
-    // Measured: 7.85 → 4.26 cm, 22.8° → 9.5°.
-    assert!(with < 5.0 && with < 0.7 * without, "{without} → {with} cm");
+    // Measured: 6.44 → 2.58 cm, 25.4° → 0.8°, 6.5° → 5.1°.
+    assert!(with < 3.5 && with < 0.6 * without, "{without} → {with} cm");
     assert!(
-        yaw_with < 12.0 && yaw_with < 0.6 * yaw_without,
-        "{yaw_without}° → {yaw_with}°"
+        twist_with < 3.0 && twist_with < 0.2 * twist_without,
+        "{twist_without}° → {twist_with}°"
     );
+    assert!(yaw_with < 12.0, "pelvis yaw off by {yaw_with}°");
+}
+
+/// Several calibrated views see the pose in depth, so the smoothness prior towards the
+/// predicted pose is weaker there than with one view: at the monocular weight it holds a
+/// jog's swinging limbs back.
+#[test]
+fn several_views_follow_a_jog_with_a_weaker_smoothness_prior() {
+    let jog = FourViewJog::new();
+    let weak = jog.joint_error_cm(&jog.track(|_| {}));
+    let mono = jog.joint_error_cm(&jog.track(|o| o.fit.w_smooth_views = o.fit.w_smooth));
+    println!("4-view jog: 3D joint error {mono:.2} cm at the monocular weight → {weak:.2} cm");
+    // Measured: 4.26 → 2.58 cm.
+    assert!(weak < 0.8 * mono, "{mono} → {weak} cm");
 }

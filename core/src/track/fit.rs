@@ -32,8 +32,11 @@ pub struct FitSettings {
     pub w_pin: f64,
     /// Residual per radian (or per pixel of root motion) of departure from the predicted pose,
     /// per square root of the number of silhouette residuals (so it keeps its weight relative
-    /// to the data whatever the image size).
+    /// to the data whatever the image size). With one view.
     pub w_smooth: f64,
+    /// The same with several calibrated views. They see the pose in depth, where one view
+    /// needs the prior to hold it; there the prior mostly lags fast motion (a jog's limbs).
+    pub w_smooth_views: f64,
     pub w_shape_prior: f64,
     /// Residual per radian of the [`TWISTS`] away from none, per square root of the number of
     /// silhouette residuals.
@@ -51,6 +54,7 @@ impl Default for FitSettings {
             w_feature: 0.5,
             w_pin: 5.0,
             w_smooth: 1.0,
+            w_smooth_views: 0.3,
             w_shape_prior: 3.0,
             w_twist: 2.0,
             max_distance: 80.0,
@@ -434,10 +438,15 @@ fn add_priors(
     };
     let data = (ne.sil_n.max(1) as f64).sqrt();
     if let Some(prev) = first.previous {
+        let w_smooth = if targets.len() > 1 {
+            s.w_smooth_views
+        } else {
+            s.w_smooth
+        };
         for d in 0..POSE_DOFS {
             // Root translation in pixels, at a third of the angular weight.
             let unit = if d < 3 { scale / 3.0 } else { 1.0 };
-            let wgt = s.w_smooth * data * unit;
+            let wgt = w_smooth * data * unit;
             let mut j = vec![0.0; np];
             j[d] = wgt;
             let diff = pose.0[d] - prev.0[d];
