@@ -221,8 +221,8 @@ fn bench_track_reports_seconds_per_frame_per_stage() {
 }
 
 /// `bodyreshape track --views` on four calibrated views: the 3D joints and the body height
-/// come out near the truth (a regression guard on a 6-frame 320×180 clip: 2.8 cm and 0.2 cm
-/// when written; issue 6's figures are measured on 48-frame 640×360 clips), and mismatched
+/// come out near the truth (a regression guard on a 6-frame 320×180 clip: 1.2 cm and 0.2 cm
+/// measured; issue 6's figures are measured on 48-frame 640×360 clips), and mismatched
 /// inputs are named.
 #[test]
 fn tracks_four_calibrated_views_in_3d() {

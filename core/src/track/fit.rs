@@ -34,8 +34,8 @@ pub struct FitSettings {
     /// per square root of the number of silhouette residuals (so it keeps its weight relative
     /// to the data whatever the image size). With one view.
     pub w_smooth: f64,
-    /// The same with several calibrated views. They see the pose in depth, where one view
-    /// needs the prior to hold it; there the prior mostly lags fast motion (a jog's limbs).
+    /// The same with several calibrated views. One view needs the prior to hold the pose in
+    /// depth; several see the depth, and there the prior mostly lags fast motion (a jog's limbs).
     pub w_smooth_views: f64,
     pub w_shape_prior: f64,
     /// Residual per radian of the [`TWISTS`] away from none, per square root of the number of
