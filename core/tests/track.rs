@@ -322,12 +322,42 @@ fn the_picked_vertex_is_on_the_visible_surface_under_the_pen() {
     assert_eq!(pick_vertex(m, &pose, shape, cam, [2.0, 2.0], 8.0), None);
 }
 
-/// A 12-frame 320×180 jog seen by four calibrated views, with 1.5 px of matte noise, and its
-/// truth; `track` tracks it with options changed by `change`.
+/// A 12-frame 320×180 jog seen by four calibrated views, with 1.5 px of matte noise, its
+/// truth and its track with the default options.
 struct FourViewJog {
     truth: Track,
     cameras: Vec<Camera>,
     clips: Vec<(Vec<Gray>, Vec<Mask>)>,
+    tracked: Track,
+}
+
+/// Calibrated views (frames and mattes per camera) tracked with options changed by `change`.
+fn track_clips(
+    clips: &[(Vec<Gray>, Vec<Mask>)],
+    cameras: &[Camera],
+    first_frame: i64,
+    change: impl Fn(&mut TrackOptions),
+) -> Track {
+    let views: Vec<CalibratedView> = clips
+        .iter()
+        .zip(cameras)
+        .map(|((frames, mattes), camera)| CalibratedView {
+            camera: camera.clone(),
+            frames,
+            mattes,
+        })
+        .collect();
+    let mut o = TrackOptions::default();
+    change(&mut o);
+    track_views(model(), &views, first_frame, 25.0, &o, &|_, _, _| true)
+        .unwrap()
+        .0
+}
+
+/// The jog, rendered and tracked once for the tests that share it.
+fn four_view_jog() -> &'static FourViewJog {
+    static JOG: std::sync::OnceLock<FourViewJog> = std::sync::OnceLock::new();
+    JOG.get_or_init(FourViewJog::new)
 }
 
 impl FourViewJog {
@@ -344,7 +374,7 @@ impl FourViewJog {
             ..Default::default()
         };
         let scene = Scene::new(model(), &opts).unwrap();
-        let clips = (0..4)
+        let clips: Vec<(Vec<Gray>, Vec<Mask>)> = (0..4)
             .map(|v| {
                 (0..n)
                     .map(|i| {
@@ -357,30 +387,18 @@ impl FourViewJog {
                     .unzip()
             })
             .collect();
+        let (truth, cameras) = (scene.track(), scene.cameras.clone());
+        let tracked = track_clips(&clips, &cameras, truth.first_frame, |_| {});
         FourViewJog {
-            truth: scene.track(),
-            cameras: scene.cameras.clone(),
+            truth,
+            cameras,
             clips,
+            tracked,
         }
     }
 
     fn track(&self, change: impl Fn(&mut TrackOptions)) -> Track {
-        let views: Vec<CalibratedView> = self
-            .clips
-            .iter()
-            .zip(&self.cameras)
-            .map(|((frames, mattes), camera)| CalibratedView {
-                camera: camera.clone(),
-                frames,
-                mattes,
-            })
-            .collect();
-        let mut o = TrackOptions::default();
-        change(&mut o);
-        let first = self.truth.first_frame;
-        track_views(model(), &views, first, 25.0, &o, &|_, _, _| true)
-            .unwrap()
-            .0
+        track_clips(&self.clips, &self.cameras, self.truth.first_frame, change)
     }
 
     fn joint_error_cm(&self, t: &Track) -> f64 {
@@ -397,11 +415,10 @@ impl FourViewJog {
 #[test]
 fn the_twist_prior_keeps_the_spine_and_limbs_from_twisting() {
     use bodyreshape_core::track::fit::TWISTS;
-    let jog = FourViewJog::new();
+    let jog = four_view_jog();
     let twists: Vec<usize> = TWISTS.iter().map(|n| Pose::dof(n).unwrap()).collect();
     let yaw = Pose::dof("root.ry").unwrap();
-    let run = |w_twist: f64| {
-        let t = jog.track(|o| o.fit.w_twist = w_twist);
+    let measure = |t: &Track| {
         let pairs = || t.frames.iter().zip(&jog.truth.frames);
         let worst_yaw = pairs()
             .map(|(a, b)| (a.pose.0[yaw] - b.pose.0[yaw]).abs().to_degrees())
@@ -411,10 +428,10 @@ fn the_twist_prior_keeps_the_spine_and_limbs_from_twisting() {
             .sum::<f64>()
             .to_degrees()
             / (t.frames.len() * twists.len()) as f64;
-        (jog.joint_error_cm(&t), twist, worst_yaw)
+        (jog.joint_error_cm(t), twist, worst_yaw)
     };
-    let (with, twist_with, yaw_with) = run(TrackOptions::default().fit.w_twist);
-    let (without, twist_without, yaw_without) = run(0.0);
+    let (with, twist_with, yaw_with) = measure(&jog.tracked);
+    let (without, twist_without, yaw_without) = measure(&jog.track(|o| o.fit.w_twist = 0.0));
     println!(
         "4-view jog: 3D joint error {without:.2} cm → {with:.2} cm with the twist prior; mean \
          twist error {twist_without:.1}° → {twist_with:.1}°; worst pelvis yaw error \
@@ -434,8 +451,8 @@ fn the_twist_prior_keeps_the_spine_and_limbs_from_twisting() {
 /// jog's swinging limbs back.
 #[test]
 fn several_views_follow_a_jog_with_a_weaker_smoothness_prior() {
-    let jog = FourViewJog::new();
-    let weak = jog.joint_error_cm(&jog.track(|_| {}));
+    let jog = four_view_jog();
+    let weak = jog.joint_error_cm(&jog.tracked);
     let mono = jog.joint_error_cm(&jog.track(|o| o.fit.w_smooth_views = o.fit.w_smooth));
     println!("4-view jog: 3D joint error {mono:.2} cm at the monocular weight → {weak:.2} cm");
     // Measured: 4.26 → 2.58 cm.
