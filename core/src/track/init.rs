@@ -5,11 +5,11 @@
 //! the root on the triangulated matte centroids instead.
 
 use super::fit::coverage;
-use super::global::xor;
+use super::global::{self, xor};
 use super::mask::Mask;
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 /// Bounding rows and columns and the centroid of a matte (pixels), or None when it is empty.
 pub fn matte_extent(m: &Mask) -> Option<([f64; 4], [f64; 2])> {
@@ -36,6 +36,34 @@ pub fn matte_extent(m: &Mask) -> Option<([f64; 4], [f64; 2])> {
 /// Facing the camera wins ties with its depth mirror: the bonus (in XOR pixels) of a pose.
 pub fn facing_bonus(pose: &Pose, matte: &Mask) -> f64 {
     0.02 * matte.area() as f64 * pose.0[4].cos().max(0.0)
+}
+
+/// The depth mirror of a pose: the body reflected through the image plane (z → −z), which an
+/// orthographic camera sees with the same silhouette, facing the other way. The reflection is
+/// a half turn about the vertical after a left–right mirror, so the limbs swap sides, every
+/// rotation off the sagittal plane (y and z Euler angles, root rotation vector y and z) changes
+/// sign, and the root turns by π about y; the translation keeps the pelvis at its mirrored point.
+pub fn depth_mirror(model: &BodyModel, rest: &RestShape, pose: &Pose) -> Pose {
+    let mut p = *pose;
+    for pair in global::pairs() {
+        p = global::swapped(&p, pair).expect("a limb pair");
+    }
+    for name in ["spine.y", "spine.z", "neck.y", "neck.z"] {
+        let d = Pose::dof(name).expect("known DOF");
+        p.0[d] = -p.0[d];
+    }
+    let mirrored = Vector3::new(pose.0[3], -pose.0[4], -pose.0[5]);
+    let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI);
+    let root =
+        UnitQuaternion::from_rotation_matrix(&turn) * UnitQuaternion::from_scaled_axis(mirrored);
+    let r = root.scaled_axis();
+    p.0[3..6].copy_from_slice(r.as_slice());
+    let mut scratch = Vec::new();
+    let before = model.pose_rest(pose, rest, &mut scratch)[crate::model::skeleton::joint::PELVIS];
+    let after = model.pose_rest(&p, rest, &mut scratch)[crate::model::skeleton::joint::PELVIS];
+    let target = [before[0], before[1], -before[2]];
+    (0..3).for_each(|a| p.0[a] += target[a] - after[a]);
+    p
 }
 
 /// The standing pose, the mean body in it, and that body's height (metres).
@@ -156,4 +184,63 @@ pub fn initialise_calibrated(
         .collect();
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
     Some(scored.into_iter().map(|s| s.1).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::skeleton::{DOFS, JOINT_COUNT};
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn the_depth_mirror_reflects_every_joint_and_keeps_the_silhouette() {
+        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../resources/body-model.brm");
+        let model = BodyModel::load(std::path::Path::new(p)).expect("committed model");
+        let rest = model.rest_shape(&[0.8, -0.5, 0.3]);
+        let cam = Camera::ScaledOrthographic {
+            scale: 120.0,
+            principal: [160.0, 120.0],
+            image_size: [320, 240],
+        };
+        // Left and right joints come in pairs from the shoulders on.
+        let mirror = |j: usize| match j {
+            0..5 => j,
+            _ if j % 2 == 1 => j + 1,
+            _ => j - 1,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..8 {
+            let mut pose = Pose::standing();
+            for (d, dof) in DOFS.iter().enumerate().skip(3) {
+                let (lo, hi) = if d < 6 {
+                    (-1.5, 1.5)
+                } else {
+                    (dof.min, dof.max)
+                };
+                pose.0[d] = rng.gen_range(lo..hi) * 0.8;
+            }
+            pose.0[0] = rng.gen_range(-0.3..0.3);
+            let m = depth_mirror(&model, &rest, &pose);
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let ja = model.pose_rest(&pose, &rest, &mut a);
+            let jb = model.pose_rest(&m, &rest, &mut b);
+            for j in 0..JOINT_COUNT {
+                let (p, q) = (ja[mirror(j)], jb[j]);
+                let err = [p[0] - q[0], p[1] - q[1], -p[2] - q[2]];
+                let e = err.iter().map(|x| x * x).sum::<f64>().sqrt();
+                assert!(e < 2e-3, "joint {j}: {e} m off its reflection");
+            }
+            let mut alpha = vec![0u8; 320 * 240];
+            coverage(&model, &a, &cam)
+                .covered()
+                .for_each(|i| alpha[i] = 255);
+            let matte = Mask::from_alpha(320, 240, &alpha);
+            let x = xor(coverage(&model, &b, &cam).covered(), &matte) as f64;
+            assert!(
+                x < 0.02 * matte.area() as f64,
+                "XOR {x} of {}",
+                matte.area()
+            );
+        }
+    }
 }

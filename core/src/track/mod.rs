@@ -163,6 +163,10 @@ struct Clip<'a> {
 struct FrameFit {
     pose: Pose,
     error: f64,
+    /// The features' robust residuals at the pose, summed over the views, and their number.
+    features: (f64, usize),
+    /// The pins' squared residuals at the pose, summed over the views.
+    pins: f64,
     /// The model's silhouette in each view.
     views: Vec<ModelView>,
 }
@@ -247,13 +251,30 @@ impl<'a> View<'a> {
             Some((s, v)) => s.xor(v, posed, &self.cam, matte),
             None => global::xor(fit::coverage(model, posed, &self.cam).covered(), matte),
         };
-        let residual = |o: &SurfaceObs| {
-            let uv = self.cam.project(surface_point(model, posed, o));
-            (uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)
-        };
-        let features: f64 = obs.iter().map(|o| residual(o).min(25.0)).sum();
-        let pins: f64 = self.pins[t].iter().map(residual).sum();
-        xor as f64 + features + PIN_SCORE * pins
+        xor as f64
+            + self.feature_cost(model, posed, obs)
+            + PIN_SCORE * self.pin_cost(model, posed, t)
+    }
+
+    /// The pins' squared residuals at frame t (pixels²).
+    fn pin_cost(&self, model: &BodyModel, posed: &[[f32; 3]], t: usize) -> f64 {
+        self.pins[t]
+            .iter()
+            .map(|o| self.residual(model, posed, o))
+            .sum()
+    }
+
+    /// Squared image residual (pixels²) of surface observation `o`.
+    fn residual(&self, model: &BodyModel, posed: &[[f32; 3]], o: &SurfaceObs) -> f64 {
+        let uv = self.cam.project(surface_point(model, posed, o));
+        (uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)
+    }
+
+    /// The features' robust residuals: squared pixels, each capped at 25.
+    fn feature_cost(&self, model: &BodyModel, posed: &[[f32; 3]], obs: &[SurfaceObs]) -> f64 {
+        obs.iter()
+            .map(|o| self.residual(model, posed, o).min(25.0))
+            .sum()
     }
 }
 
@@ -437,7 +458,23 @@ impl Clip<'_> {
             r = self.refit_swaps(&refit, r, &pairs, None);
             timings.local += t3.elapsed().as_secs_f64();
         }
+        let mut posed = Vec::new();
+        self.model.pose_rest(&r.pose, &rest, &mut posed);
+        let features = self
+            .views
+            .iter()
+            .zip(&obs)
+            .fold((0.0, 0), |(x, n), (v, o)| {
+                (x + v.feature_cost(self.model, &posed, o), n + o.len())
+            });
+        let pins = self
+            .views
+            .iter()
+            .map(|v| v.pin_cost(self.model, &posed, t))
+            .sum();
         FrameFit {
+            features,
+            pins,
             pose: r.pose,
             error: r.error,
             views: r.views,
@@ -471,8 +508,31 @@ impl Clip<'_> {
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
         let n = self.frame_count();
-        let mut out: Vec<FrameFit> = Vec::with_capacity(n);
-        for t in 0..n {
+        self.pass_from(
+            shape,
+            Vec::with_capacity(n),
+            first,
+            n,
+            progress,
+            stage,
+            timings,
+        )
+    }
+
+    /// [`Clip::pass`] continued from fits `out` of its first frames, up to frame `end`.
+    #[allow(clippy::too_many_arguments)]
+    fn pass_from(
+        &self,
+        shape: &[f64],
+        mut out: Vec<FrameFit>,
+        first: &Pose,
+        end: usize,
+        progress: Progress,
+        stage: &str,
+        timings: &mut Timings,
+    ) -> Result<Vec<FrameFit>, TrackerError> {
+        let n = self.frame_count();
+        for t in out.len()..end {
             if !progress(stage, t, n) {
                 return Err(TrackerError::Aborted);
             }
@@ -488,8 +548,45 @@ impl Clip<'_> {
             let f = self.fit_frame(t, shape, &start, prev, timings);
             out.push(f);
         }
-        progress(stage, n, n);
+        progress(stage, end, n);
         Ok(out)
+    }
+
+    /// Monocular clips: the first frames tracked from a first-frame pose and from its depth
+    /// mirror (the same silhouette, facing the other way), and the run whose features fit
+    /// clearly better kept (the mean robust residual plus the pins' residuals as in the global
+    /// score, lower by [`DEPTH_SWITCH_MARGIN`] to turn round). The silhouettes cannot tell the
+    /// two apart; the features can, where the body hides part of itself (a leg crossing in
+    /// front of the other) or turns (its front and back surfaces move apart in the image).
+    fn resolve_depth(
+        &self,
+        shape: &[f64],
+        pose: &Pose,
+        progress: Progress,
+        timings: &mut Timings,
+    ) -> Result<Vec<FrameFit>, TrackerError> {
+        let k = self.frame_count().min(DEPTH_PROBE_FRAMES);
+        let rest = self.model.rest_shape(shape);
+        let mut best: Option<(f64, Vec<FrameFit>)> = None;
+        for (i, start) in [*pose, init::depth_mirror(self.model, &rest, pose)]
+            .iter()
+            .enumerate()
+        {
+            let report = |_: &str, done: usize, _: usize| progress("facing", i * k + done, 2 * k);
+            let run = self.pass_from(shape, Vec::new(), start, k, &report, "facing", timings)?;
+            let (sum, count) = run
+                .iter()
+                .fold((0.0, 0), |(x, n), f| (x + f.features.0, n + f.features.1));
+            let pins: f64 = run.iter().map(|f| f.pins).sum();
+            let cost = sum / count.max(1) as f64 + PIN_SCORE * pins;
+            if best
+                .as_ref()
+                .is_none_or(|b| cost < (1.0 - DEPTH_SWITCH_MARGIN) * b.0)
+            {
+                best = Some((cost, run));
+            }
+        }
+        Ok(best.map(|b| b.1).unwrap_or_default())
     }
 
     /// The track file's record of fit `f` of frame `t`, numbered `frame`.
@@ -698,6 +795,13 @@ fn pins_by_frame(
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
 
+/// Frames a monocular clip is tracked both ways (as it faces and as its depth mirror) before
+/// the better is kept, and the share by which the mirror's features must fit better to be
+/// taken: the evidence is weak (on synthetic jogs, walks and turns, right turns-round won by
+/// 13–39 %, and a wrong one by 3 %).
+const DEPTH_PROBE_FRAMES: usize = 12;
+const DEPTH_SWITCH_MARGIN: f64 = 0.05;
+
 /// Keyframes spread evenly over the clip.
 pub fn keyframes(n: usize, count: usize) -> Vec<usize> {
     let k = count.clamp(1, n.max(1));
@@ -862,7 +966,19 @@ fn run(
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|b| b.1)
         .ok_or(TrackerError::EmptyMatte { index: 0 })?;
-    let first = clip.pass(&mean, &pose0, progress, "initial pass", &mut timings)?;
+    let start = match inputs.len() {
+        1 => clip.resolve_depth(&mean, &pose0, progress, &mut timings)?,
+        _ => Vec::new(),
+    };
+    let first = clip.pass_from(
+        &mean,
+        start,
+        &pose0,
+        n,
+        progress,
+        "initial pass",
+        &mut timings,
+    )?;
     let shape = if opts.solve_shape {
         let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
         let keys = keyframes(n, opts.keyframes);
@@ -882,4 +998,93 @@ fn run(
         .map(|(t, f)| clip.frame_track(t, f, first_frame + t as i64))
         .collect();
     Ok((track, timings))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::skeleton::JOINT_COUNT;
+    use crate::synth::{motion::Motion, Scene, SynthOptions};
+
+    /// A monocular jog (seed 1, 640×360, 54° from facing the camera) started from its true
+    /// first pose, and from that pose's depth mirror (the same silhouette, facing away): both
+    /// come out of the probe facing the true way, told by the features alone. Without the
+    /// probe the mirror's start is kept, at about 10 % of the height of mean joint error.
+    #[test]
+    fn the_features_turn_a_clip_started_facing_away_round() {
+        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../resources/body-model.brm");
+        let model = BodyModel::load(std::path::Path::new(p)).expect("committed model");
+        let (w, h, n) = (640, 360, DEPTH_PROBE_FRAMES);
+        let synth = SynthOptions {
+            motion: Motion::Jog,
+            frames: n,
+            width: w,
+            height: h,
+            mask_noise: 1.5,
+            ..Default::default()
+        };
+        let scene = Scene::new(&model, &synth).unwrap();
+        let (frames, mattes): (Vec<Gray>, Vec<Mask>) = (0..n)
+            .map(|i| {
+                let r = scene.render(i, 0);
+                (
+                    Gray::from_rgb8(w, h, &r.rgb),
+                    Mask::from_alpha(w, h, &r.mask),
+                )
+            })
+            .unzip();
+        let opts = TrackOptions::default();
+        let cam = scene.cameras[0].clone();
+        let clip = Clip {
+            model: &model,
+            views: vec![View::new(
+                cam.clone(),
+                &frames,
+                &mattes,
+                vec![Vec::new(); n],
+            )],
+            splits: silhouette::splits(&model),
+            opts: &opts,
+            anchor_first: false,
+        };
+        let rest = model.rest_shape(&scene.shape);
+        let height = init::matte_extent(&mattes[0])
+            .map(|(b, _)| b[3] - b[1])
+            .unwrap();
+        // Mean 2D joint error of a run against the truth, % of the body's height.
+        let error = |run: &[FrameFit]| {
+            let mut sum = 0.0;
+            for (t, f) in run.iter().enumerate() {
+                let mut scratch = Vec::new();
+                let got = model.pose_rest(&f.pose, &rest, &mut scratch);
+                let want = model.pose_rest(&scene.pose(t), &rest, &mut scratch);
+                for (a, b) in got.iter().zip(&want) {
+                    let (a, b) = (cam.project(*a), cam.project(*b));
+                    sum += (a[0] - b[0]).hypot(a[1] - b[1]);
+                }
+            }
+            100.0 * sum / (run.len() * JOINT_COUNT) as f64 / height
+        };
+        let truth = scene.pose(0);
+        for (name, start) in [
+            ("truth", truth),
+            (
+                "its depth mirror",
+                init::depth_mirror(&model, &rest, &truth),
+            ),
+        ] {
+            let run = clip
+                .resolve_depth(
+                    &scene.shape,
+                    &start,
+                    &|_, _, _| true,
+                    &mut Timings::default(),
+                )
+                .unwrap();
+            assert_eq!(run.len(), n);
+            let e = error(&run);
+            println!("started from {name}: mean joint error {e:.2} % of height");
+            assert!(e < 5.0, "started from {name}: {e:.2} % of height");
+        }
+    }
 }

@@ -26,7 +26,9 @@ fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
         "forward" => Some((0.0, 0.5)),
         "backward" => Some((0.5, 0.5)),
         "features" => Some((0.0, 0.1)),
-        "initial pass" => Some((0.1, 0.35)),
+        // Monocular clips only: the first frames tracked facing both ways.
+        "facing" => Some((0.1, 0.1)),
+        "initial pass" => Some((0.2, 0.25)),
         "keyframes" => Some((0.45, 0.2)),
         "frames" => Some((0.65, 0.35)),
         _ => None,
@@ -153,7 +155,7 @@ mod tests {
     #[test]
     fn stages_tile_the_bar_in_tracker_order() {
         let mut end = 0.0;
-        for stage in ["features", "initial pass", "keyframes", "frames"] {
+        for stage in ["features", "facing", "initial pass", "keyframes", "frames"] {
             let (start, len) = stage_span(stage, false).unwrap();
             assert!((start - end).abs() < 1e-12 && len > 0.0, "{stage}");
             end = start + len;
