@@ -33,9 +33,15 @@ pub fn matte_extent(m: &Mask) -> Option<([f64; 4], [f64; 2])> {
     })
 }
 
+/// How squarely a pose faces the camera: the cosine of its yaw (1 facing it, below 0 facing
+/// away).
+pub fn facing(pose: &Pose) -> f64 {
+    pose.0[4].cos()
+}
+
 /// Facing the camera wins ties with its depth mirror: the bonus (in XOR pixels) of a pose.
 pub fn facing_bonus(pose: &Pose, matte: &Mask) -> f64 {
-    0.02 * matte.area() as f64 * pose.0[4].cos().max(0.0)
+    0.02 * matte.area() as f64 * facing(pose).max(0.0)
 }
 
 /// The depth mirror of a pose: the body reflected through the image plane (z → −z), which an

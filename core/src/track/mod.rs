@@ -552,12 +552,14 @@ impl Clip<'_> {
         Ok(out)
     }
 
-    /// Monocular clips: the first frames tracked from a first-frame pose and from its depth
-    /// mirror (the same silhouette, facing the other way), and the run whose features fit
-    /// clearly better kept (the mean robust residual plus the pins' residuals as in the global
-    /// score, lower by [`DEPTH_SWITCH_MARGIN`] to turn round). The silhouettes cannot tell the
-    /// two apart; the features can, where the body hides part of itself (a leg crossing in
-    /// front of the other) or turns (its front and back surfaces move apart in the image).
+    /// Monocular clips whose first-frame pose faces away from the camera: the first frames
+    /// tracked from that pose and from its depth mirror (the same silhouette, facing the
+    /// camera), and the run whose features fit clearly better kept (the mean robust residual
+    /// plus the pins' residuals as in the global score, lower by [`DEPTH_SWITCH_MARGIN`] to
+    /// turn round). The silhouettes cannot tell the two apart; the features can, where the body
+    /// hides part of itself (a leg crossing in front of the other) or turns (its front and back
+    /// surfaces move apart in the image). A pose facing the camera is kept as it is (no frames
+    /// returned): on real footage the features turned a player who faces the camera away.
     fn resolve_depth(
         &self,
         shape: &[f64],
@@ -565,6 +567,9 @@ impl Clip<'_> {
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
+        if init::facing(pose) >= 0.0 {
+            return Ok(Vec::new());
+        }
         let k = self.frame_count().min(DEPTH_PROBE_FRAMES);
         let rest = self.model.rest_shape(shape);
         let mut best: Option<(f64, Vec<FrameFit>)> = None;
@@ -798,7 +803,7 @@ const INIT_CANDIDATES: usize = 4;
 /// Frames a monocular clip is tracked both ways (as it faces and as its depth mirror) before
 /// the better is kept, and the share by which the mirror's features must fit better to be
 /// taken: the evidence is weak (on synthetic jogs, walks and turns, right turns-round won by
-/// 13–39 %, and a wrong one by 3 %).
+/// 10–39 %, and a wrong one by 3 %).
 const DEPTH_PROBE_FRAMES: usize = 12;
 const DEPTH_SWITCH_MARGIN: f64 = 0.05;
 
@@ -1006,10 +1011,11 @@ mod tests {
     use crate::model::skeleton::JOINT_COUNT;
     use crate::synth::{motion::Motion, Scene, SynthOptions};
 
-    /// A monocular jog (seed 1, 640×360, 54° from facing the camera) started from its true
-    /// first pose, and from that pose's depth mirror (the same silhouette, facing away): both
-    /// come out of the probe facing the true way, told by the features alone. Without the
-    /// probe the mirror's start is kept, at about 10 % of the height of mean joint error.
+    /// A monocular jog (seed 1, 640×360, 54° from facing the camera) started from the depth
+    /// mirror of its true first pose (the same silhouette, facing away) comes out of the probe
+    /// facing the true way, told by the features alone: without it, the mirror's start is kept
+    /// at about 10 % of the height of mean joint error. Started from the truth, which faces the
+    /// camera, there is nothing to probe.
     #[test]
     fn the_features_turn_a_clip_started_facing_away_round() {
         let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../resources/body-model.brm");
@@ -1066,25 +1072,17 @@ mod tests {
             100.0 * sum / (run.len() * JOINT_COUNT) as f64 / height
         };
         let truth = scene.pose(0);
-        for (name, start) in [
-            ("truth", truth),
-            (
-                "its depth mirror",
-                init::depth_mirror(&model, &rest, &truth),
-            ),
-        ] {
-            let run = clip
-                .resolve_depth(
-                    &scene.shape,
-                    &start,
-                    &|_, _, _| true,
-                    &mut Timings::default(),
-                )
-                .unwrap();
-            assert_eq!(run.len(), n);
-            let e = error(&run);
-            println!("started from {name}: mean joint error {e:.2} % of height");
-            assert!(e < 5.0, "started from {name}: {e:.2} % of height");
-        }
+        let mut timings = Timings::default();
+        let go = |_: &str, _: usize, _: usize| true;
+        let kept = clip.resolve_depth(&scene.shape, &truth, &go, &mut timings);
+        assert!(kept.unwrap().is_empty());
+        let mirror = init::depth_mirror(&model, &rest, &truth);
+        let run = clip
+            .resolve_depth(&scene.shape, &mirror, &go, &mut timings)
+            .unwrap();
+        assert_eq!(run.len(), n);
+        let e = error(&run);
+        println!("started from the depth mirror: mean joint error {e:.2} % of height");
+        assert!(e < 5.0, "started from the depth mirror: {e:.2} % of height");
     }
 }
