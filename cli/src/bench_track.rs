@@ -56,15 +56,7 @@ fn synthetic(b: &TrackBench) -> Result<(Vec<Gray>, Vec<Mask>), String> {
         ..Default::default()
     };
     let scene = Scene::new(&model, &opts)?;
-    Ok((0..b.count)
-        .map(|i| {
-            let r = scene.render(i, 0);
-            (
-                Gray::from_rgb8(w, h, &r.rgb),
-                Mask::from_alpha(w, h, &r.mask),
-            )
-        })
-        .unzip())
+    Ok(scene.tracker_inputs(0))
 }
 
 /// Run the tracker once and report seconds per frame (wall clock, per stage and in all, and

@@ -115,18 +115,7 @@ fn calibrated_views_that_do_not_fit_are_named() {
         ..Default::default()
     };
     let scene = Scene::new(m, &opts).unwrap();
-    let clip = |v: usize| -> (Vec<Gray>, Vec<Mask>) {
-        (0..2)
-            .map(|i| {
-                let r = scene.render(i, v);
-                (
-                    Gray::from_rgb8(w, h, &r.rgb),
-                    Mask::from_alpha(w, h, &r.mask),
-                )
-            })
-            .unzip()
-    };
-    let (c0, c1) = (clip(0), clip(1));
+    let (c0, c1) = (scene.tracker_inputs(0), scene.tracker_inputs(1));
     let empty = vec![Mask::from_alpha(w, h, &vec![0; w * h]); 2];
     let go = |cams: [&bodyreshape_core::camera::Camera; 2], second: (&[Gray], &[Mask])| {
         let views = [
@@ -183,15 +172,7 @@ fn retracking_replaces_one_side_of_the_start_frame_only() {
         ..Default::default()
     };
     let scene = Scene::new(m, &opts).unwrap();
-    let (frames, mattes): (Vec<Gray>, Vec<Mask>) = (0..n)
-        .map(|i| {
-            let r = scene.render(i, 0);
-            (
-                Gray::from_rgb8(w, h, &r.rgb),
-                Mask::from_alpha(w, h, &r.mask),
-            )
-        })
-        .unzip();
+    let (frames, mattes) = scene.tracker_inputs(0);
     let go = |_: &str, _: usize, _: usize| true;
     let o = TrackOptions {
         keyframes: 3,
@@ -374,19 +355,7 @@ impl FourViewJog {
             ..Default::default()
         };
         let scene = Scene::new(model(), &opts).unwrap();
-        let clips: Vec<(Vec<Gray>, Vec<Mask>)> = (0..4)
-            .map(|v| {
-                (0..n)
-                    .map(|i| {
-                        let r = scene.render(i, v);
-                        (
-                            Gray::from_rgb8(w, h, &r.rgb),
-                            Mask::from_alpha(w, h, &r.mask),
-                        )
-                    })
-                    .unzip()
-            })
-            .collect();
+        let clips: Vec<(Vec<Gray>, Vec<Mask>)> = (0..4).map(|v| scene.tracker_inputs(v)).collect();
         let (truth, cameras) = (scene.track(), scene.cameras.clone());
         let tracked = track_clips(&clips, &cameras, truth.first_frame, |_| {});
         FourViewJog {

@@ -8,6 +8,7 @@ pub mod motion;
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape};
 use crate::render;
+use crate::track::{image::Gray, mask::Mask};
 use crate::trackfile::{FrameTrack, Track, ViewFit};
 use appearance::{Appearance, Region};
 use motion::{Motion, MotionParams};
@@ -206,6 +207,20 @@ impl<'m> Scene<'m> {
             img[i] = c.map(|v| v as f32);
         }
         (img, vis)
+    }
+
+    /// Every frame of a view as the tracker takes it: grey frames and their mattes.
+    pub fn tracker_inputs(&self, view: usize) -> (Vec<Gray>, Vec<Mask>) {
+        let (w, h) = (self.opts.width, self.opts.height);
+        (0..self.opts.frames)
+            .map(|i| {
+                let r = self.render(i, view);
+                (
+                    Gray::from_rgb8(w, h, &r.rgb),
+                    Mask::from_alpha(w, h, &r.mask),
+                )
+            })
+            .unzip()
     }
 
     /// Render frame index i of a view.

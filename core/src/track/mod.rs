@@ -1030,15 +1030,7 @@ mod tests {
             ..Default::default()
         };
         let scene = Scene::new(&model, &synth).unwrap();
-        let (frames, mattes): (Vec<Gray>, Vec<Mask>) = (0..n)
-            .map(|i| {
-                let r = scene.render(i, 0);
-                (
-                    Gray::from_rgb8(w, h, &r.rgb),
-                    Mask::from_alpha(w, h, &r.mask),
-                )
-            })
-            .unzip();
+        let (frames, mattes) = scene.tracker_inputs(0);
         let opts = TrackOptions::default();
         let cam = scene.cameras[0].clone();
         let clip = Clip {
