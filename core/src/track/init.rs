@@ -33,8 +33,8 @@ pub fn matte_extent(m: &Mask) -> Option<([f64; 4], [f64; 2])> {
     })
 }
 
-/// How squarely a pose faces the camera: the cosine of its yaw (1 facing it, below 0 facing
-/// away).
+/// How squarely a pose faces the camera: the cosine of its root rotation's vertical component
+/// (the yaw of an upright body; 1 facing the camera, below 0 facing away).
 pub fn facing(pose: &Pose) -> f64 {
     pose.0[4].cos()
 }

@@ -163,10 +163,6 @@ struct Clip<'a> {
 struct FrameFit {
     pose: Pose,
     error: f64,
-    /// The features' robust residuals at the pose, summed over the views, and their number.
-    features: (f64, usize),
-    /// The pins' squared residuals at the pose, summed over the views.
-    pins: f64,
     /// The model's silhouette in each view.
     views: Vec<ModelView>,
 }
@@ -458,23 +454,7 @@ impl Clip<'_> {
             r = self.refit_swaps(&refit, r, &pairs, None);
             timings.local += t3.elapsed().as_secs_f64();
         }
-        let mut posed = Vec::new();
-        self.model.pose_rest(&r.pose, &rest, &mut posed);
-        let features = self
-            .views
-            .iter()
-            .zip(&obs)
-            .fold((0.0, 0), |(x, n), (v, o)| {
-                (x + v.feature_cost(self.model, &posed, o), n + o.len())
-            });
-        let pins = self
-            .views
-            .iter()
-            .map(|v| v.pin_cost(self.model, &posed, t))
-            .sum();
         FrameFit {
-            features,
-            pins,
             pose: r.pose,
             error: r.error,
             views: r.views,
@@ -552,14 +532,13 @@ impl Clip<'_> {
         Ok(out)
     }
 
-    /// Monocular clips whose first-frame pose faces away from the camera: the first frames
-    /// tracked from that pose and from its depth mirror (the same silhouette, facing the
-    /// camera), and the run whose features fit clearly better kept (the mean robust residual
-    /// plus the pins' residuals as in the global score, lower by [`DEPTH_SWITCH_MARGIN`] to
-    /// turn round). The silhouettes cannot tell the two apart; the features can, where the body
-    /// hides part of itself (a leg crossing in front of the other) or turns (its front and back
-    /// surfaces move apart in the image). A pose facing the camera is kept as it is (no frames
-    /// returned): on real footage the features turned a player who faces the camera away.
+    /// One scaled orthographic view whose first-frame pose faces away from the camera: the
+    /// first frames tracked from that pose and from its depth mirror (the same silhouette,
+    /// facing the camera), and the mirror's run kept if its [`Clip::depth_cost`] is lower by
+    /// [`DEPTH_SWITCH_MARGIN`]. The silhouettes cannot tell the two apart; the features can,
+    /// where the body hides part of itself (a leg crossing in front of the other) or turns (its
+    /// front and back surfaces move apart in the image). Otherwise no frames are returned: on
+    /// real footage the features turned a player who faces the camera away.
     fn resolve_depth(
         &self,
         shape: &[f64],
@@ -567,31 +546,54 @@ impl Clip<'_> {
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
-        if init::facing(pose) >= 0.0 {
+        let k = self.frame_count().min(DEPTH_PROBE_FRAMES);
+        let orthographic = matches!(
+            self.views.as_slice(),
+            [View {
+                cam: Camera::ScaledOrthographic { .. },
+                ..
+            }]
+        );
+        if !orthographic || k < 2 || init::facing(pose) >= 0.0 {
             return Ok(Vec::new());
         }
-        let k = self.frame_count().min(DEPTH_PROBE_FRAMES);
         let rest = self.model.rest_shape(shape);
-        let mut best: Option<(f64, Vec<FrameFit>)> = None;
-        for (i, start) in [*pose, init::depth_mirror(self.model, &rest, pose)]
-            .iter()
-            .enumerate()
-        {
+        let mirror = init::depth_mirror(self.model, &rest, pose);
+        let run = |i: usize, start: &Pose, timings: &mut Timings| {
             let report = |_: &str, done: usize, _: usize| progress("facing", i * k + done, 2 * k);
-            let run = self.pass_from(shape, Vec::new(), start, k, &report, "facing", timings)?;
-            let (sum, count) = run
-                .iter()
-                .fold((0.0, 0), |(x, n), f| (x + f.features.0, n + f.features.1));
-            let pins: f64 = run.iter().map(|f| f.pins).sum();
-            let cost = sum / count.max(1) as f64 + PIN_SCORE * pins;
-            if best
-                .as_ref()
-                .is_none_or(|b| cost < (1.0 - DEPTH_SWITCH_MARGIN) * b.0)
-            {
-                best = Some((cost, run));
+            self.pass_from(shape, Vec::new(), start, k, &report, "facing", timings)
+        };
+        let first = run(0, pose, timings)?;
+        let second = run(1, &mirror, timings)?;
+        let (a, b) = (
+            self.depth_cost(&rest, &first),
+            self.depth_cost(&rest, &second),
+        );
+        Ok(if b < (1.0 - DEPTH_SWITCH_MARGIN) * a {
+            second
+        } else {
+            first
+        })
+    }
+
+    /// How well a run of one view's first frames fits its features, for [`Clip::resolve_depth`]:
+    /// their mean robust residual (pixels², as in the global score), plus the pins' squared
+    /// residuals summed over the run and weighted as in the global score, so that pins, where
+    /// there are any, decide.
+    fn depth_cost(&self, rest: &crate::model::RestShape, run: &[FrameFit]) -> f64 {
+        let view = &self.views[0];
+        let (mut features, mut count, mut pins) = (0.0, 0, 0.0);
+        let mut posed = Vec::new();
+        for (t, f) in run.iter().enumerate() {
+            self.model.pose_rest(&f.pose, rest, &mut posed);
+            if t > 0 {
+                let obs = view.observations(t, &run[t - 1].views[0]);
+                features += view.feature_cost(self.model, &posed, &obs);
+                count += obs.len();
             }
+            pins += view.pin_cost(self.model, &posed, t);
         }
-        Ok(best.map(|b| b.1).unwrap_or_default())
+        features / count.max(1) as f64 + PIN_SCORE * pins
     }
 
     /// The track file's record of fit `f` of frame `t`, numbered `frame`.
@@ -800,10 +802,10 @@ fn pins_by_frame(
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
 
-/// Frames a monocular clip is tracked both ways (as it faces and as its depth mirror) before
-/// the better is kept, and the share by which the mirror's features must fit better to be
-/// taken: the evidence is weak (on synthetic jogs, walks and turns, right turns-round won by
-/// 10–39 %, and a wrong one by 3 %).
+/// Frames a monocular clip whose first fit faces away is tracked both ways (as it faces and as
+/// its depth mirror) before the better is kept, and the share by which the mirror's features
+/// must fit better to be taken: the evidence is weak (on synthetic jogs, walks and turns, right
+/// turns-round won by 13–39 %, 9.6 % on the unit test's clip, and a wrong one by 2.7 %).
 const DEPTH_PROBE_FRAMES: usize = 12;
 const DEPTH_SWITCH_MARGIN: f64 = 0.05;
 
