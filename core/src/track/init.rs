@@ -8,6 +8,7 @@ use super::fit::coverage;
 use super::global::{self, xor};
 use super::mask::Mask;
 use crate::camera::Camera;
+use crate::model::skeleton::{joint::PELVIS, joint_transforms};
 use crate::model::{BodyModel, Pose, RestShape};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
@@ -49,7 +50,7 @@ pub fn facing_bonus(pose: &Pose, matte: &Mask) -> f64 {
 /// a half turn about the vertical after a left–right mirror, so the limbs swap sides, every
 /// rotation off the sagittal plane (y and z Euler angles, root rotation vector y and z) changes
 /// sign, and the root turns by π about y; the translation keeps the pelvis at its mirrored point.
-pub fn depth_mirror(model: &BodyModel, rest: &RestShape, pose: &Pose) -> Pose {
+pub fn depth_mirror(rest: &RestShape, pose: &Pose) -> Pose {
     let mut p = *pose;
     for pair in global::pairs() {
         p = global::swapped(&p, pair).expect("a limb pair");
@@ -64,10 +65,9 @@ pub fn depth_mirror(model: &BodyModel, rest: &RestShape, pose: &Pose) -> Pose {
         UnitQuaternion::from_rotation_matrix(&turn) * UnitQuaternion::from_scaled_axis(mirrored);
     let r = root.scaled_axis();
     p.0[3..6].copy_from_slice(r.as_slice());
-    let mut scratch = Vec::new();
-    let before = model.pose_rest(pose, rest, &mut scratch)[crate::model::skeleton::joint::PELVIS];
-    let after = model.pose_rest(&p, rest, &mut scratch)[crate::model::skeleton::joint::PELVIS];
-    let target = [before[0], before[1], -before[2]];
+    let pelvis = |p: &Pose| joint_transforms(&rest.joints, p)[PELVIS] * rest.joints[PELVIS];
+    let (before, after) = (pelvis(pose), pelvis(&p));
+    let target = [before.x, before.y, -before.z];
     (0..3).for_each(|a| p.0[a] += target[a] - after[a]);
     p
 }
@@ -226,7 +226,7 @@ mod tests {
                 pose.0[d] = rng.gen_range(lo..hi) * 0.8;
             }
             pose.0[0] = rng.gen_range(-0.3..0.3);
-            let m = depth_mirror(&model, &rest, &pose);
+            let m = depth_mirror(&rest, &pose);
             let (mut a, mut b) = (Vec::new(), Vec::new());
             let ja = model.pose_rest(&pose, &rest, &mut a);
             let jb = model.pose_rest(&m, &rest, &mut b);

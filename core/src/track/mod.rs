@@ -558,7 +558,7 @@ impl Clip<'_> {
             return Ok(Vec::new());
         }
         let rest = self.model.rest_shape(shape);
-        let mirror = init::depth_mirror(self.model, &rest, pose);
+        let mirror = init::depth_mirror(&rest, pose);
         let run = |i: usize, start: &Pose, timings: &mut Timings| {
             let report = |_: &str, done: usize, _: usize| progress("facing", i * k + done, 2 * k);
             self.pass_from(shape, Vec::new(), start, k, &report, "facing", timings)
@@ -973,10 +973,7 @@ fn run(
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|b| b.1)
         .ok_or(TrackerError::EmptyMatte { index: 0 })?;
-    let start = match inputs.len() {
-        1 => clip.resolve_depth(&mean, &pose0, progress, &mut timings)?,
-        _ => Vec::new(),
-    };
+    let start = clip.resolve_depth(&mean, &pose0, progress, &mut timings)?;
     let first = clip.pass_from(
         &mean,
         start,
@@ -1070,7 +1067,7 @@ mod tests {
         let go = |_: &str, _: usize, _: usize| true;
         let kept = clip.resolve_depth(&scene.shape, &truth, &go, &mut timings);
         assert!(kept.unwrap().is_empty());
-        let mirror = init::depth_mirror(&model, &rest, &truth);
+        let mirror = init::depth_mirror(&rest, &truth);
         let run = clip
             .resolve_depth(&scene.shape, &mirror, &go, &mut timings)
             .unwrap();
