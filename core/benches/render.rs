@@ -38,6 +38,7 @@ fn bench(c: &mut Criterion) {
                 w,
                 h,
                 render::min_depth(cam),
+                render::Faces::Front,
             ))
         })
     });

@@ -199,6 +199,7 @@ fn waist_widening(c: &Clip, edit: &Edit, src: &Img, out: &Img) -> (f64, f64, f64
             c.width,
             c.height,
             render::min_depth(cam),
+            render::Faces::Front,
         )
         .mask();
         let mut img = Img::new(Depth::F32, 1, [0, 0, c.width as i32, c.height as i32]);

@@ -286,18 +286,10 @@ fn visible(vis: &render::Visibility, p: [f64; 3]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::committed as model;
     use crate::model::skeleton::joint;
     use crate::model::Attribute;
     use crate::synth::{Scene, SynthOptions};
-    use std::sync::OnceLock;
-
-    fn model() -> &'static BodyModel {
-        static M: OnceLock<BodyModel> = OnceLock::new();
-        M.get_or_init(|| {
-            let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../resources/body-model.brm");
-            BodyModel::load(std::path::Path::new(p)).expect("committed model")
-        })
-    }
 
     fn track() -> Track {
         let opts = SynthOptions {

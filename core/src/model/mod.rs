@@ -411,3 +411,15 @@ impl BodyModel {
 
 /// Where the committed default model lives, relative to the repository root.
 pub const DEFAULT_MODEL_FILE: &str = "resources/body-model.brm";
+
+/// The committed default model, loaded once per test binary (for unit tests).
+#[cfg(test)]
+pub fn committed() -> &'static BodyModel {
+    static MODEL: std::sync::OnceLock<BodyModel> = std::sync::OnceLock::new();
+    MODEL.get_or_init(|| {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(DEFAULT_MODEL_FILE);
+        BodyModel::load(&p).expect("committed model")
+    })
+}

@@ -4,7 +4,7 @@
 
 mod raster;
 
-pub use raster::{coverage, rasterize, Coverage, Visibility, Window, NO_TRIANGLE};
+pub use raster::{coverage, rasterize, Coverage, Faces, Visibility, Window, NO_TRIANGLE};
 
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose};
@@ -29,11 +29,18 @@ pub fn min_depth(camera: &Camera) -> f64 {
     }
 }
 
-/// Rasterise the model's triangles from vertices already projected by `camera`, over the
-/// camera's whole image.
+/// Rasterise the model's triangles (a closed mesh: its front faces only, [`Faces::Front`])
+/// from vertices already projected by `camera`, over the camera's whole image.
 pub fn rasterize_view(camera: &Camera, uvz: &[[f64; 3]], triangles: &[[u32; 3]]) -> Visibility {
     let [w, h] = camera.image_size();
-    rasterize(uvz, triangles, w as usize, h as usize, min_depth(camera))
+    rasterize(
+        uvz,
+        triangles,
+        w as usize,
+        h as usize,
+        min_depth(camera),
+        Faces::Front,
+    )
 }
 
 /// Visibility of the body with pose Φ and shape Λ through a camera.
@@ -95,5 +102,68 @@ pub fn iou(a: &[u8], b: &[u8]) -> f64 {
         1.0
     } else {
         inter as f64 / union as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::skeleton::DOFS;
+    use crate::synth::{Scene, SynthOptions};
+    use rand::{Rng, SeedableRng};
+
+    /// The model's mesh is closed and wound as [`Faces::Front`] expects: its front faces alone
+    /// give the same coverage as all its triangles and the same visibility (the triangle and
+    /// barycentrics seen), orthographic and perspective, at random full-range poses with limbs
+    /// crossing the body. Only where skinning folds the surface over itself may a pixel or
+    /// two see another triangle; drawn with the opposite winding, every pixel would.
+    #[test]
+    fn the_front_faces_alone_draw_the_model_exactly() {
+        let model = crate::model::committed();
+        let opts = SynthOptions {
+            views: 2,
+            frames: 1,
+            width: 320,
+            height: 240,
+            ..Default::default()
+        };
+        let mut cams = Scene::new(model, &opts).unwrap().cameras;
+        cams.push(Camera::ScaledOrthographic {
+            scale: 120.0,
+            principal: [160.0, 120.0],
+            image_size: [320, 240],
+        });
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..8 {
+            let mut pose = Pose::standing();
+            for (d, dof) in DOFS.iter().enumerate().skip(3) {
+                pose.0[d] = if d < 6 {
+                    rng.gen_range(-1.5..1.5)
+                } else {
+                    rng.gen_range(dof.min..dof.max)
+                };
+            }
+            let posed = model.pose(&pose, &[0.5, -0.3]);
+            for cam in &cams {
+                let uvz = project(cam, &posed.vertices);
+                let [w, h] = cam.image_size().map(|v| v as usize);
+                let d = min_depth(cam);
+                let all = rasterize(&uvz, &model.triangles, w, h, d, Faces::All);
+                let front = rasterize(&uvz, &model.triangles, w, h, d, Faces::Front);
+                assert!(
+                    front.mask().iter().filter(|&&m| m != 0).count() > 1000,
+                    "in view"
+                );
+                let differ = (0..w * h)
+                    .filter(|&i| {
+                        front.triangle(i) != all.triangle(i) || front.bary(i) != all.bary(i)
+                    })
+                    .count();
+                assert!(differ <= 2, "{differ} pixels see another triangle");
+                let cover = |f| coverage(&uvz, &model.triangles, w, h, d, f);
+                let a: Vec<usize> = cover(Faces::All).covered().collect();
+                assert_eq!(cover(Faces::Front).covered().collect::<Vec<_>>(), a);
+            }
+        }
     }
 }

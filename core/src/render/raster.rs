@@ -4,6 +4,21 @@
 
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
+/// Which triangles a scan draws.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Faces {
+    /// Every triangle (any triangle soup).
+    All,
+    /// Only those facing the camera, wound clockwise on screen (negative signed area in
+    /// y-down pixel coordinates). For a closed mesh wound counter-clockwise seen from outside,
+    /// as the body model is, this draws the same at half the work: a ray from the camera
+    /// meets the surface first where it enters, at a front face, so back faces never win the
+    /// depth test and the front faces alone cover the silhouette. Coverage is exactly the
+    /// same; the seen triangle can differ only where skinning folds the surface over itself
+    /// at a sharply bent joint (one pixel, in about one random full-range pose in 27).
+    Front,
+}
+
 /// A pixel rectangle [x0, x1) × [y0, y1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Window {
@@ -128,6 +143,7 @@ pub fn rasterize(
     width: usize,
     height: usize,
     min_depth: f64,
+    faces: Faces,
 ) -> Visibility {
     let (corners, window) = corners(uvz, width, height, min_depth);
     let n = window.area();
@@ -139,7 +155,7 @@ pub fn rasterize(
         bary: vec![[0.0; 2]; n],
         depth: vec![f64::INFINITY; n],
     };
-    scan(uvz, &corners, triangles, [width, height], &mut vis);
+    scan(uvz, &corners, triangles, [width, height], faces, &mut vis);
     vis
 }
 
@@ -200,6 +216,7 @@ pub fn coverage(
     width: usize,
     height: usize,
     min_depth: f64,
+    faces: Faces,
 ) -> Coverage {
     let (corners, window) = corners(uvz, width, height, min_depth);
     let mut cov = Coverage {
@@ -207,7 +224,7 @@ pub fn coverage(
         window,
         inside: vec![false; window.area()],
     };
-    scan(uvz, &corners, triangles, [width, height], &mut cov);
+    scan(uvz, &corners, triangles, [width, height], faces, &mut cov);
     cov
 }
 
@@ -328,14 +345,15 @@ fn corners(uvz: &[[f64; 3]], width: usize, height: usize, min_depth: f64) -> (Ve
     (corners, Window { x0, y0, x1, y1 })
 }
 
-/// Draws every pixel centre inside or on the edge of each drawable triangle into `target`,
-/// in triangle order.
+/// Draws every pixel centre inside or on the edge of each drawable triangle of `faces` into
+/// `target`, in triangle order.
 #[inline(always)]
 fn scan(
     uvz: &[[f64; 3]],
     corners: &[Corner],
     triangles: &[[u32; 3]],
     [width, height]: [usize; 2],
+    faces: Faces,
     target: &mut impl Target,
 ) {
     let window = target.window();
@@ -367,7 +385,7 @@ fn scan(
             v,
             area: edge(v[0], v[1], v[2][0], v[2][1]),
         };
-        if tri.area == 0.0 {
+        if tri.area == 0.0 || (faces == Faces::Front && tri.area > 0.0) {
             continue;
         }
         let xs = [x0 as usize, x1 as usize];
@@ -410,7 +428,7 @@ mod tests {
             [2.0, 5.0, 1.0],
         ];
         let t = [[0, 1, 2], [0, 2, 3]];
-        let vis = rasterize(&v, &t, 8, 8, f64::NEG_INFINITY);
+        let vis = rasterize(&v, &t, 8, 8, f64::NEG_INFINITY, Faces::All);
         assert_eq!(vis.mask().iter().filter(|&&m| m != 0).count(), 12);
         assert_eq!(vis.triangle(2 * 8 + 5), 0);
         assert_eq!(vis.triangle(4 * 8 + 2), 1);
@@ -433,21 +451,34 @@ mod tests {
         let far = [[0.0, 0.0, 5.0], [8.0, 0.0, 5.0], [0.0, 8.0, 5.0]];
         let near = [[0.0, 0.0, 1.0], [8.0, 0.0, 1.0], [0.0, 8.0, 1.0]];
         let v: Vec<[f64; 3]> = far.into_iter().chain(near).collect();
-        let vis = rasterize(&v, &[[0, 1, 2], [3, 4, 5]], 8, 8, f64::NEG_INFINITY);
+        let vis = rasterize(
+            &v,
+            &[[0, 1, 2], [3, 4, 5]],
+            8,
+            8,
+            f64::NEG_INFINITY,
+            Faces::All,
+        );
         assert_eq!(vis.triangle(8 + 1), 1);
         assert_eq!(vis.depth(8 + 1), 1.0);
-        let clipped = rasterize(&v, &[[0, 1, 2], [3, 4, 5]], 8, 8, 2.0);
+        let clipped = rasterize(&v, &[[0, 1, 2], [3, 4, 5]], 8, 8, 2.0, Faces::All);
         assert_eq!(clipped.triangle(8 + 1), 0);
     }
 
     /// Every pixel against every triangle, as the module doc defines it.
-    fn reference(uvz: &[[f64; 3]], tris: &[[u32; 3]], w: usize, h: usize) -> Vec<(u32, [f32; 2])> {
+    fn reference(
+        uvz: &[[f64; 3]],
+        tris: &[[u32; 3]],
+        w: usize,
+        h: usize,
+        faces: Faces,
+    ) -> Vec<(u32, [f32; 2])> {
         let mut out = vec![(NO_TRIANGLE, [0.0; 2]); w * h];
         let mut depth = vec![f64::INFINITY; w * h];
         for (ti, t) in tris.iter().enumerate() {
             let [a, b, c] = t.map(|i| uvz[i as usize]);
             let area = edge(a, b, c[0], c[1]);
-            if area == 0.0 {
+            if area == 0.0 || (faces == Faces::Front && area > 0.0) {
                 continue;
             }
             for (i, d) in depth.iter_mut().enumerate() {
@@ -496,18 +527,20 @@ mod tests {
                     ]
                 })
                 .collect();
-            let want = reference(&uvz, &tris, w, h);
-            let vis = rasterize(&uvz, &tris, w, h, f64::NEG_INFINITY);
-            let cov = coverage(&uvz, &tris, w, h, f64::NEG_INFINITY);
-            let covered: Vec<usize> = cov.covered().collect();
-            for (i, &(t, b)) in want.iter().enumerate() {
-                assert_eq!(vis.triangle(i), t, "pixel {i}");
-                assert_eq!(vis.bary(i), b, "pixel {i}");
-                assert_eq!(
-                    covered.binary_search(&i).is_ok(),
-                    t != NO_TRIANGLE,
-                    "pixel {i}"
-                );
+            for faces in [Faces::All, Faces::Front] {
+                let want = reference(&uvz, &tris, w, h, faces);
+                let vis = rasterize(&uvz, &tris, w, h, f64::NEG_INFINITY, faces);
+                let cov = coverage(&uvz, &tris, w, h, f64::NEG_INFINITY, faces);
+                let covered: Vec<usize> = cov.covered().collect();
+                for (i, &(t, b)) in want.iter().enumerate() {
+                    assert_eq!(vis.triangle(i), t, "pixel {i}");
+                    assert_eq!(vis.bary(i), b, "pixel {i}");
+                    assert_eq!(
+                        covered.binary_search(&i).is_ok(),
+                        t != NO_TRIANGLE,
+                        "pixel {i}"
+                    );
+                }
             }
         }
     }

@@ -99,6 +99,7 @@ pub fn coverage(model: &BodyModel, posed: &[[f32; 3]], cam: &Camera) -> render::
         w as usize,
         h as usize,
         render::min_depth(cam),
+        render::Faces::Front,
     )
 }
 

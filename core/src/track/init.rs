@@ -200,8 +200,7 @@ mod tests {
 
     #[test]
     fn the_depth_mirror_reflects_every_joint_and_keeps_the_silhouette() {
-        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../resources/body-model.brm");
-        let model = BodyModel::load(std::path::Path::new(p)).expect("committed model");
+        let model = crate::model::committed();
         let rest = model.rest_shape(&[0.8, -0.5, 0.3]);
         let cam = Camera::ScaledOrthographic {
             scale: 120.0,
@@ -237,11 +236,11 @@ mod tests {
                 assert!(e < 2e-3, "joint {j}: {e} m off its reflection");
             }
             let mut alpha = vec![0u8; 320 * 240];
-            coverage(&model, &a, &cam)
+            coverage(model, &a, &cam)
                 .covered()
                 .for_each(|i| alpha[i] = 255);
             let matte = Mask::from_alpha(320, 240, &alpha);
-            let x = xor(coverage(&model, &b, &cam).covered(), &matte) as f64;
+            let x = xor(coverage(model, &b, &cam).covered(), &matte) as f64;
             assert!(
                 x < 0.02 * matte.area() as f64,
                 "XOR {x} of {}",

@@ -1017,8 +1017,7 @@ mod tests {
     /// camera, there is nothing to probe.
     #[test]
     fn the_features_turn_a_clip_started_facing_away_round() {
-        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../resources/body-model.brm");
-        let model = BodyModel::load(std::path::Path::new(p)).expect("committed model");
+        let model = crate::model::committed();
         let (w, h, n) = (640, 360, DEPTH_PROBE_FRAMES);
         let synth = SynthOptions {
             motion: Motion::Jog,
@@ -1028,19 +1027,19 @@ mod tests {
             mask_noise: 1.5,
             ..Default::default()
         };
-        let scene = Scene::new(&model, &synth).unwrap();
+        let scene = Scene::new(model, &synth).unwrap();
         let (frames, mattes) = scene.tracker_inputs(0);
         let opts = TrackOptions::default();
         let cam = scene.cameras[0].clone();
         let clip = Clip {
-            model: &model,
+            model,
             views: vec![View::new(
                 cam.clone(),
                 &frames,
                 &mattes,
                 vec![Vec::new(); n],
             )],
-            splits: silhouette::splits(&model),
+            splits: silhouette::splits(model),
             opts: &opts,
             anchor_first: false,
         };

@@ -53,6 +53,9 @@ impl Part {
             w as usize,
             h as usize,
             render::min_depth(cam),
+            // A part of the closed mesh: its front faces cover what the part adds to the
+            // whole model's silhouette.
+            render::Faces::Front,
         )
     }
 }
@@ -195,15 +198,12 @@ mod tests {
     use super::*;
     use crate::synth::{Scene, SynthOptions};
 
-    fn model() -> BodyModel {
-        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../resources/body-model.brm");
-        BodyModel::load(std::path::Path::new(p)).expect("committed model")
-    }
+    use crate::model::committed as model;
 
     #[test]
     fn limbs_move_a_small_part_and_the_split_xor_is_exact() {
         let model = model();
-        let splits = splits(&model);
+        let splits = splits(model);
         let n = model.triangles.len();
         for s in &splits {
             assert_eq!(s.moving.triangles.len() + s.fixed.triangles.len(), n);
@@ -224,7 +224,7 @@ mod tests {
             height: 240,
             ..Default::default()
         };
-        let scene = Scene::new(&model, &opts).unwrap();
+        let scene = Scene::new(model, &opts).unwrap();
         let cam = &scene.cameras[0];
         let rest = model.rest_shape(&scene.shape);
         let base = scene.pose(0);
@@ -240,8 +240,8 @@ mod tests {
                 assert!(fixed.applies(&p));
                 let mut moved = Vec::new();
                 model.pose_rest(&p, &rest, &mut moved);
-                assert_eq!(fixed.pose(&model, &rest, &p), moved);
-                let whole = super::super::fit::coverage(&model, &moved, cam);
+                assert_eq!(fixed.pose(model, &rest, &p), moved);
+                let whole = super::super::fit::coverage(model, &moved, cam);
                 let want = super::super::global::xor(whole.covered(), &matte);
                 assert_eq!(
                     fixed.xor(0, &moved, cam, &matte),
