@@ -444,13 +444,18 @@ fn add_priors(
         } else {
             s.w_smooth
         };
+        let root = root_turn(pose, prev);
         for d in 0..POSE_DOFS {
             // Root translation in pixels, at a third of the angular weight.
             let unit = if d < 3 { scale / 3.0 } else { 1.0 };
             let wgt = w_smooth * data * unit;
             let mut j = vec![0.0; np];
             j[d] = wgt;
-            let diff = pose.0[d] - prev.0[d];
+            let diff = if (3..6).contains(&d) {
+                root[d - 3]
+            } else {
+                pose.0[d] - prev.0[d]
+            };
             ne.add(wgt * diff, &j);
         }
     }
@@ -471,6 +476,15 @@ fn add_priors(
             ne.add(s.w_shape_prior * shape[k], &j);
         }
     }
+}
+
+/// The root rotation's departure from `prev`: the difference of the rotation vectors, with
+/// `prev`'s taken on the same turn as `pose`'s. A fit's rotation vectors wrap at a half turn
+/// ([`apply_step`]), so two of nearly the same rotation on either side of it are 2π apart,
+/// and a body turning through facing away would be held back by a full turn.
+fn root_turn(pose: &Pose, prev: &Pose) -> Vector3<f64> {
+    let v = |p: &Pose| Vector3::new(p.0[3], p.0[4], p.0[5]);
+    v(pose) - super::smooth::nearest_turn(v(prev), v(pose))
 }
 
 pub struct FitResult {
@@ -600,5 +614,29 @@ pub fn shape_normal(
             )
         }
         None => (hss, gs, ne.cost),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A body turning through facing away, a tenth of a radian either side of the half turn
+    /// where its rotation vectors wrap, has turned a tenth of a radian, not nearly a full turn.
+    #[test]
+    fn the_root_turn_crosses_the_half_turn_wrap() {
+        let at = |yaw: f64| {
+            let mut p = Pose::standing();
+            p.0[3..6].copy_from_slice(&[0.0, yaw, 0.0]);
+            p
+        };
+        let pi = std::f64::consts::PI;
+        let (before, after) = (at(pi - 0.05), at(-pi + 0.05));
+        let turn = root_turn(&after, &before);
+        assert!((turn - Vector3::new(0.0, 0.1, 0.0)).norm() < 1e-9, "{turn}");
+        let back = root_turn(&before, &after);
+        assert!((back + turn).norm() < 1e-9, "{back}");
+        // Away from the wrap it is the plain difference.
+        assert!((root_turn(&at(0.3), &at(0.1)) - Vector3::new(0.0, 0.2, 0.0)).norm() < 1e-12);
     }
 }

@@ -150,7 +150,7 @@ pub fn blend(a: &Pose, b: &Pose, w: f64) -> Pose {
 
 /// The rotation vector of the same rotation as `v` (angle ± 2π about its axis) nearest to `near`:
 /// the track keeps its own unwrapped angles through full turns.
-fn nearest_turn(v: Vector3<f64>, near: Vector3<f64>) -> Vector3<f64> {
+pub(crate) fn nearest_turn(v: Vector3<f64>, near: Vector3<f64>) -> Vector3<f64> {
     let angle = v.norm();
     if angle < 1e-12 {
         return v;
