@@ -38,6 +38,10 @@ pub struct TrackArgs {
     /// Temporal smoothing of the pose, σ in frames of a zero-phase Gaussian (0 = off).
     #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
     smooth: f64,
+    /// Weight of the settling pass, which refits the whole track against the images with a
+    /// second-difference prior (in units of the frame-to-frame prior; 0 = off).
+    #[arg(long, default_value_t = TrackOptions::default().settle)]
+    settle: f64,
     /// User pins, a JSON array of `{"frame": N, "view": 0, "vertex": V, "image": [x, y]}`:
     /// model vertex V projects to pixel position (x, y) (origin top-left, pixel centres at
     /// +0.5) at frame N of view 0, 1, … They are fitted with high weight and kept in the
@@ -195,8 +199,15 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         .zip(&a.masks)
         .map(|(f, m)| load_clip(f, m))
         .collect::<Result<Vec<_>, _>>()?;
+    if !(a.settle >= 0.0 && a.settle.is_finite()) {
+        return Err(format!(
+            "--settle must be a finite weight ≥ 0, not {}",
+            a.settle
+        ));
+    }
     let opts = TrackOptions {
         keyframes: a.keyframes,
+        settle: a.settle,
         pins: a
             .pins
             .as_deref()

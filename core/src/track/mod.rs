@@ -30,6 +30,9 @@ pub struct TrackOptions {
     pub fit: FitSettings,
     /// Particles per sub-chain search.
     pub particles: usize,
+    /// Weight of the second-difference prior of [`Clip::settle`], in units of the
+    /// frame-to-frame smoothness prior (0: the track is not settled).
+    pub settle: f64,
     /// Mean contour error (pixels) of a sub-chain above which it is searched globally.
     pub chain_threshold: f64,
     /// How much better (share of the matte area, in score units) a left/right swap must be.
@@ -46,6 +49,7 @@ impl Default for TrackOptions {
             keyframes: 20,
             fit: FitSettings::default(),
             particles: 40,
+            settle: 10.0,
             chain_threshold: 2.0,
             swap_margin: 0.01,
             solve_shape: true,
@@ -499,6 +503,65 @@ impl Clip<'_> {
         )
     }
 
+    /// The whole track refitted against the images with smoothness inside the fit, which a
+    /// filter after it cannot give (issue 6): [`SETTLE_SWEEPS`] Gauss-Seidel sweeps over the
+    /// frames, each frame refitted locally from its pose with its smoothness prior anchored
+    /// at the midpoint of its neighbours' poses, so that the prior penalises the track's
+    /// second difference, at [`TrackOptions::settle`] times the frame-to-frame weight. An end
+    /// frame is anchored at the linear extrapolation from its two inner neighbours.
+    fn settle(
+        &self,
+        shape: &[f64],
+        fits: &mut [FrameFit],
+        progress: Progress,
+        timings: &mut Timings,
+    ) -> Result<(), TrackerError> {
+        let n = fits.len();
+        if n < 3 || self.opts.settle <= 0.0 {
+            return Ok(());
+        }
+        let s = FitSettings {
+            w_smooth: self.opts.fit.w_smooth * self.opts.settle,
+            w_smooth_views: self.opts.fit.w_smooth_views * self.opts.settle,
+            iterations: SETTLE_ITERATIONS,
+            ..self.opts.fit.clone()
+        };
+        let t0 = Instant::now();
+        for sweep in 0..SETTLE_SWEEPS {
+            for t in 0..n {
+                if !progress("settling", sweep * n + t, SETTLE_SWEEPS * n) {
+                    return Err(TrackerError::Aborted);
+                }
+                let anchor = match t {
+                    0 => kinematics::predict(&fits[2].pose, &fits[1].pose, 1.0),
+                    _ if t == n - 1 => {
+                        kinematics::predict(&fits[t - 2].pose, &fits[t - 1].pose, 1.0)
+                    }
+                    _ => smooth::blend(&fits[t - 1].pose, &fits[t + 1].pose, 0.5),
+                };
+                let obs: Vec<Vec<SurfaceObs>> = match t {
+                    0 => vec![Vec::new(); self.views.len()],
+                    _ => self
+                        .views
+                        .iter()
+                        .zip(&fits[t - 1].views)
+                        .map(|(view, prev)| view.observations(t, prev))
+                        .collect(),
+                };
+                let targets = self.targets(t, &obs, Some(&anchor));
+                let r = fit::fit(self.model, shape, &fits[t].pose, &targets, &s, false);
+                fits[t] = FrameFit {
+                    pose: r.pose,
+                    error: r.error,
+                    views: r.views,
+                };
+            }
+        }
+        timings.local += t0.elapsed().as_secs_f64();
+        progress("settling", SETTLE_SWEEPS * n, SETTLE_SWEEPS * n);
+        Ok(())
+    }
+
     /// [`Clip::pass`] continued from fits `out` of its first frames, up to frame `end`.
     #[allow(clippy::too_many_arguments)]
     fn pass_from(
@@ -802,6 +865,11 @@ fn pins_by_frame(
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
 
+/// Sweeps of [`Clip::settle`] over the track, and Levenberg-Marquardt iterations per frame
+/// and sweep (each starts at its fitted pose).
+const SETTLE_SWEEPS: usize = 2;
+const SETTLE_ITERATIONS: usize = 4;
+
 /// Frames a monocular clip whose first fit faces away is tracked both ways (as it faces and as
 /// its depth mirror) before the better is kept, and the share by which the mirror's features
 /// must fit better to be taken: the evidence is weak (on synthetic jogs, walks and turns, right
@@ -990,7 +1058,8 @@ fn run(
     } else {
         mean
     };
-    let fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
+    let mut fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
+    clip.settle(&shape, &mut fits, progress, &mut timings)?;
     let cams = clip.views.iter().map(|v| v.cam.clone()).collect();
     let mut track = Track::new(model.hash(), cams, shape, frame_rate);
     track.first_frame = first_frame;

@@ -30,7 +30,8 @@ fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
         "facing" => Some((0.1, 0.1)),
         "initial pass" => Some((0.2, 0.25)),
         "keyframes" => Some((0.45, 0.2)),
-        "frames" => Some((0.65, 0.35)),
+        "frames" => Some((0.65, 0.25)),
+        "settling" => Some((0.9, 0.1)),
         _ => None,
     }
 }
@@ -155,7 +156,15 @@ mod tests {
     #[test]
     fn stages_tile_the_bar_in_tracker_order() {
         let mut end = 0.0;
-        for stage in ["features", "facing", "initial pass", "keyframes", "frames"] {
+        let stages = [
+            "features",
+            "facing",
+            "initial pass",
+            "keyframes",
+            "frames",
+            "settling",
+        ];
+        for stage in stages {
             let (start, len) = stage_span(stage, false).unwrap();
             assert!((start - end).abs() < 1e-12 && len > 0.0, "{stage}");
             end = start + len;
