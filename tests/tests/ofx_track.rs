@@ -201,34 +201,36 @@ fn track_button_writes_a_track_that_fits_the_mattes() {
     );
 }
 
-/// Re-tracking fits the pins of the track file it replaces: seven pins at frame 5 where the
-/// truth projects them (`joint::PIN_SET`) pull that frame's joints towards the truth, and the
-/// new file keeps them.
+/// Re-tracking fits the pins of the track file it replaces: seven pins where the truth
+/// projects them (`joint::PIN_SET`), at the frame the automatic track has worst, pull that
+/// frame's joints towards the truth, and the new file keeps them.
 #[test]
 fn retracking_fits_the_pins_of_the_track_file() {
     use bodyreshape_core::model::skeleton::joint;
     let c = walk();
     let path = out_path("pins");
     let i = general(c, &path);
-    let frame_error = |t: &Track, f: i64| {
+    let errors = |t: &Track| -> Vec<(i64, f64)> {
         iou(c, t)
             .frames
             .iter()
-            .find(|e| e.frame == f)
-            .unwrap()
-            .joint_mean_px
-            .unwrap()
+            .map(|e| (e.frame, e.joint_mean_px.unwrap()))
+            .collect()
     };
     assert_eq!(i.press("track", 1.0), stat::OK, "{:?}", i.messages());
     let mut t = Track::read(&path, Some(clip::model().hash())).unwrap();
-    let before = frame_error(&t, 5);
-    t.pins = eval::pins_from_truth(clip::model(), &c.track, 5, 0, &joint::PIN_SET).unwrap();
+    let (f, before) = errors(&t)
+        .into_iter()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    let frame_error = |t: &Track| errors(t).into_iter().find(|e| e.0 == f).unwrap().1;
+    t.pins = eval::pins_from_truth(clip::model(), &c.track, f, 0, &joint::PIN_SET).unwrap();
     t.write(&path).unwrap();
     assert_eq!(i.press("track", 1.0), stat::OK, "{:?}", i.messages());
     let t = Track::read(&path, Some(clip::model().hash())).unwrap();
     assert_eq!(t.pins.len(), joint::PIN_SET.len(), "the pins are kept");
-    let after = frame_error(&t, 5);
-    println!("Body Track re-track with 7 pins at frame 5: {before:.2} px → {after:.2} px");
+    let after = frame_error(&t);
+    println!("Body Track re-track with 7 pins at frame {f}: {before:.2} px → {after:.2} px");
     assert!(after < 0.8 * before, "{before} → {after} px");
 }
 

@@ -118,7 +118,7 @@ mod tests {
     /// crossing the body. Only where skinning folds the surface over itself may a pixel or
     /// two see another triangle; drawn with the opposite winding, every pixel would.
     #[test]
-    fn the_front_faces_alone_draw_the_model_exactly() {
+    fn the_front_faces_alone_draw_the_model() {
         let model = crate::model::committed();
         let opts = SynthOptions {
             views: 2,
