@@ -179,6 +179,12 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
             a.masks.len()
         ));
     }
+    if !(a.settle >= 0.0 && a.settle.is_finite()) {
+        return Err(format!(
+            "--settle must be a finite weight ≥ 0, not {}",
+            a.settle
+        ));
+    }
     let cams = a.views.as_deref().map(read_camera_file).transpose()?;
     match &cams {
         Some(c) if c.len() != a.frames.len() => {
@@ -199,12 +205,6 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         .zip(&a.masks)
         .map(|(f, m)| load_clip(f, m))
         .collect::<Result<Vec<_>, _>>()?;
-    if !(a.settle >= 0.0 && a.settle.is_finite()) {
-        return Err(format!(
-            "--settle must be a finite weight ≥ 0, not {}",
-            a.settle
-        ));
-    }
     let opts = TrackOptions {
         keyframes: a.keyframes,
         settle: a.settle,

@@ -347,6 +347,19 @@ impl Clip<'_> {
         r
     }
 
+    /// Each view's features at frame `t` as surface observations, from the previous frame's
+    /// model views `prev` (none without them).
+    fn frame_observations(&self, t: usize, prev: Option<&[ModelView]>) -> Vec<Vec<SurfaceObs>> {
+        self.views
+            .iter()
+            .enumerate()
+            .map(|(v, view)| {
+                prev.map(|p| view.observations(t, &p[v]))
+                    .unwrap_or_default()
+            })
+            .collect()
+    }
+
     /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
     /// `prev`: the previous frame's model views, when there are some; `start` is then the pose
     /// predicted for this frame and anchors the smoothness prior.
@@ -358,15 +371,7 @@ impl Clip<'_> {
         prev: Option<&[ModelView]>,
         timings: &mut Timings,
     ) -> FrameFit {
-        let obs: Vec<Vec<SurfaceObs>> = self
-            .views
-            .iter()
-            .enumerate()
-            .map(|(v, view)| {
-                prev.map(|p| view.observations(t, &p[v]))
-                    .unwrap_or_default()
-            })
-            .collect();
+        let obs = self.frame_observations(t, prev);
         let anchored = prev.is_some() || (t == 0 && self.anchor_first);
         let targets = self.targets(t, &obs, anchored.then_some(start));
         let rest = self.model.rest_shape(shape);
@@ -539,15 +544,8 @@ impl Clip<'_> {
                     }
                     _ => smooth::blend(&fits[t - 1].pose, &fits[t + 1].pose, 0.5),
                 };
-                let obs: Vec<Vec<SurfaceObs>> = match t {
-                    0 => vec![Vec::new(); self.views.len()],
-                    _ => self
-                        .views
-                        .iter()
-                        .zip(&fits[t - 1].views)
-                        .map(|(view, prev)| view.observations(t, prev))
-                        .collect(),
-                };
+                let prev = (t > 0).then(|| fits[t - 1].views.as_slice());
+                let obs = self.frame_observations(t, prev);
                 let targets = self.targets(t, &obs, Some(&anchor));
                 let r = fit::fit(self.model, shape, &fits[t].pose, &targets, &s, false);
                 fits[t] = FrameFit {

@@ -196,9 +196,8 @@ impl<'a> ChainSearch<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::{Scene, SynthOptions};
-
     use crate::model::committed as model;
+    use crate::synth::{Scene, SynthOptions};
 
     #[test]
     fn limbs_move_a_small_part_and_the_split_xor_is_exact() {
