@@ -42,6 +42,10 @@ pub struct TrackArgs {
     /// second-difference prior (in units of the frame-to-frame prior; 0 = off).
     #[arg(long, default_value_t = TrackOptions::default().settle)]
     settle: f64,
+    /// Do not relabel limb pairs crossed over (monocular: each frame's limb pairs are refitted
+    /// from their swap, and a clearly better swap confirmed over the next frames is kept).
+    #[arg(long)]
+    no_relabel: bool,
     /// User pins, a JSON array of `{"frame": N, "view": 0, "vertex": V, "image": [x, y]}`:
     /// model vertex V projects to pixel position (x, y) (origin top-left, pixel centres at
     /// +0.5) at frame N of view 0, 1, … They are fitted with high weight and kept in the
@@ -208,6 +212,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
     let opts = TrackOptions {
         keyframes: a.keyframes,
         settle: a.settle,
+        relabel: !a.no_relabel,
         pins: a
             .pins
             .as_deref()

@@ -10,6 +10,7 @@ pub mod init;
 pub mod kinematics;
 pub mod klt;
 pub mod mask;
+mod relabel;
 pub mod retrack;
 pub mod silhouette;
 pub mod smooth;
@@ -37,6 +38,9 @@ pub struct TrackOptions {
     pub chain_threshold: f64,
     /// How much better (share of the matte area, in score units) a left/right swap must be.
     pub swap_margin: f64,
+    /// Refit limb pairs from their swap in every frame of a monocular pass, to undo a pair
+    /// crossed over with its labels exchanged (see `relabel`).
+    pub relabel: bool,
     pub solve_shape: bool,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
@@ -52,6 +56,7 @@ impl Default for TrackOptions {
             settle: 10.0,
             chain_threshold: 2.0,
             swap_margin: 0.01,
+            relabel: true,
             solve_shape: true,
             pins: Vec::new(),
         }
@@ -169,6 +174,9 @@ struct FrameFit {
     error: f64,
     /// The model's silhouette in each view.
     views: Vec<ModelView>,
+    /// Limb pairs (a chain of each) relabelled at this frame: swapped against the labels of
+    /// the frame before.
+    relabelled: Vec<usize>,
 }
 
 impl<'a> View<'a> {
@@ -360,15 +368,17 @@ impl Clip<'_> {
             .collect()
     }
 
-    /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
-    /// `prev`: the previous frame's model views, when there are some; `start` is then the pose
-    /// predicted for this frame and anchors the smoothness prior.
+    /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit, and
+    /// with `relabel` the limb pairs relabelled ([`Clip::relabel`]). `prev`: the previous
+    /// frame's model views, when there are some; `start` is then the pose predicted for this
+    /// frame and anchors the smoothness prior.
     fn fit_frame(
         &self,
         t: usize,
         shape: &[f64],
         start: &Pose,
         prev: Option<&[ModelView]>,
+        relabel: bool,
         timings: &mut Timings,
     ) -> FrameFit {
         let obs = self.frame_observations(t, prev);
@@ -453,6 +463,12 @@ impl Clip<'_> {
             r = fit::fit(self.model, shape, &pose, &targets, &self.opts.fit, false);
             timings.local += t2.elapsed().as_secs_f64();
         }
+        let mut relabelled = Vec::new();
+        if relabel && prev.is_some() {
+            let t4 = Instant::now();
+            (r, relabelled) = self.relabel(t, shape, &rest, &targets, r);
+            timings.local += t4.elapsed().as_secs_f64();
+        }
         if prev.is_none() && self.views.len() > 1 {
             // The first frame starts from a standing pose with the limbs together, and the
             // local fit may cross a pair over (the left leg taking the right's place). Several
@@ -467,6 +483,7 @@ impl Clip<'_> {
             pose: r.pose,
             error: r.error,
             views: r.views,
+            relabelled,
         }
     }
 
@@ -497,11 +514,13 @@ impl Clip<'_> {
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
         let n = self.frame_count();
+        let relabel = self.opts.relabel && self.views.len() == 1;
         self.pass_from(
             shape,
             Vec::with_capacity(n),
             first,
             n,
+            relabel,
             progress,
             stage,
             timings,
@@ -537,12 +556,13 @@ impl Clip<'_> {
                 if !progress("settling", sweep * n + t, SETTLE_SWEEPS * n) {
                     return Err(TrackerError::Aborted);
                 }
+                // The neighbours in this frame's limb labels.
+                let after = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[t + 1..=k]);
+                let before = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[k + 1..=t]);
                 let anchor = match t {
-                    0 => kinematics::predict(&fits[2].pose, &fits[1].pose, 1.0),
-                    _ if t == n - 1 => {
-                        kinematics::predict(&fits[t - 2].pose, &fits[t - 1].pose, 1.0)
-                    }
-                    _ => smooth::blend(&fits[t - 1].pose, &fits[t + 1].pose, 0.5),
+                    0 => kinematics::predict(&after(2), &after(1), 1.0),
+                    _ if t == n - 1 => kinematics::predict(&before(t - 2), &before(t - 1), 1.0),
+                    _ => smooth::blend(&before(t - 1), &after(t + 1), 0.5),
                 };
                 let prev = (t > 0).then(|| fits[t - 1].views.as_slice());
                 let obs = self.frame_observations(t, prev);
@@ -552,6 +572,7 @@ impl Clip<'_> {
                     pose: r.pose,
                     error: r.error,
                     views: r.views,
+                    relabelled: std::mem::take(&mut fits[t].relabelled),
                 };
             }
         }
@@ -560,7 +581,8 @@ impl Clip<'_> {
         Ok(())
     }
 
-    /// [`Clip::pass`] continued from fits `out` of its first frames, up to frame `end`.
+    /// [`Clip::pass`] continued from fits `out` of its first frames, up to frame `end`; with
+    /// `relabel`, limb pairs are relabelled where that is confirmed ([`Clip::confirm`]).
     #[allow(clippy::too_many_arguments)]
     fn pass_from(
         &self,
@@ -568,29 +590,52 @@ impl Clip<'_> {
         mut out: Vec<FrameFit>,
         first: &Pose,
         end: usize,
+        relabel: bool,
         progress: Progress,
         stage: &str,
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
         let n = self.frame_count();
-        for t in out.len()..end {
-            if !progress(stage, t, n) {
+        while out.len() < end {
+            if !progress(stage, out.len(), n) {
                 return Err(TrackerError::Aborted);
             }
-            let start = match t {
-                0 => *first,
-                1 => self.follow_matte(t, &out[0].pose, &out[0].pose),
-                _ => {
-                    let p = kinematics::predict(&out[t - 2].pose, &out[t - 1].pose, 0.5);
-                    self.follow_matte(t, &p, &out[t - 1].pose)
-                }
-            };
-            let prev = out.last().map(|f| f.views.as_slice());
-            let f = self.fit_frame(t, shape, &start, prev, timings);
-            out.push(f);
+            let f = self.next_fit(shape, first, &out, &[], relabel, timings);
+            if f.relabelled.is_empty() || out.len() + 1 == end {
+                out.push(f);
+            } else {
+                let run = self.confirm(shape, first, &out, f, end, timings);
+                out.extend(run);
+            }
         }
         progress(stage, end, n);
         Ok(out)
+    }
+
+    /// The fit of the frame after fits `done` and then `tail` (frame 0 from pose `first`),
+    /// from the pose predicted by the two before it in its labels.
+    fn next_fit(
+        &self,
+        shape: &[f64],
+        first: &Pose,
+        done: &[FrameFit],
+        tail: &[FrameFit],
+        relabel: bool,
+        timings: &mut Timings,
+    ) -> FrameFit {
+        let t = done.len() + tail.len();
+        let at = |k: usize| done.get(k).unwrap_or_else(|| &tail[k - done.len()]);
+        let start = match t {
+            0 => *first,
+            1 => self.follow_matte(t, &at(0).pose, &at(0).pose),
+            _ => {
+                let (a, b) = (at(t - 2), at(t - 1));
+                let p = kinematics::predict(&relabel::in_labels_of(&a.pose, [b]), &b.pose, 0.5);
+                self.follow_matte(t, &p, &b.pose)
+            }
+        };
+        let prev = t.checked_sub(1).map(|k| at(k).views.as_slice());
+        self.fit_frame(t, shape, &start, prev, relabel, timings)
     }
 
     /// One scaled orthographic view whose first-frame pose faces away from the camera: the
@@ -622,7 +667,16 @@ impl Clip<'_> {
         let mirror = init::depth_mirror(&rest, pose);
         let run = |i: usize, start: &Pose, timings: &mut Timings| {
             let report = |_: &str, done: usize, _: usize| progress("facing", i * k + done, 2 * k);
-            self.pass_from(shape, Vec::new(), start, k, &report, "facing", timings)
+            self.pass_from(
+                shape,
+                Vec::new(),
+                start,
+                k,
+                false,
+                &report,
+                "facing",
+                timings,
+            )
         };
         let first = run(0, pose, timings)?;
         let second = run(1, &mirror, timings)?;
@@ -1033,7 +1087,7 @@ fn run(
         .iter()
         .take(INIT_CANDIDATES)
         .map(|c| {
-            let f = clip.fit_frame(0, &mean, c, None, &mut timings);
+            let f = clip.fit_frame(0, &mean, c, None, false, &mut timings);
             (clip.initial_score(&f.pose, &f.views), f.pose)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
@@ -1045,6 +1099,7 @@ fn run(
         start,
         &pose0,
         n,
+        false,
         progress,
         "initial pass",
         &mut timings,

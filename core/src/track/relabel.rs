@@ -1,0 +1,210 @@
+//! Relabelling crossed-over limb pairs in a monocular pass. One view barely tells a leg in
+//! front of the other from one behind it, and where a pair crosses the local fit can carry it
+//! on with its labels exchanged: the left leg then follows the right one's path until the next
+//! crossing (on the synthetic clips the largest joint errors: walk seed 7, frames 10–18, both
+//! ankles 50–70 px off, 5 px with the legs' labels exchanged). So each frame refits each limb
+//! pair from its swap. A swap whose silhouette XOR is lower by [`MARGIN`] of the matte area is
+//! confirmed by tracking [`LOOKAHEAD`] frames on from it and from the fit without it: the run
+//! whose scores are lower (XOR, the features against the run's own previous frames, pins) is
+//! kept. The features are left out of the first test because they are matched to the previous
+//! frame's model and so follow its labels.
+
+use super::fit::{self, FitResult, FitSettings, FrameTarget};
+use super::{global, Clip, FrameFit, Timings};
+use crate::model::{Pose, RestShape};
+
+/// XOR gain (share of the matte area) a refitted swap needs to be tried.
+const MARGIN: f64 = 0.02;
+/// A swap whose XOR before refitting exceeds the fit's by more than this share of the matte
+/// area is not refitted (a pair seen side by side, which the swap moves across the body).
+const SCREEN: f64 = 0.35;
+/// Iterations of a first, short refit of a swap; the full refit follows only where it gains
+/// half of [`MARGIN`].
+const SCREEN_ITERATIONS: usize = 4;
+/// Frames each run is tracked on beyond the swapped frame to confirm a swap.
+const LOOKAHEAD: usize = 4;
+
+/// Pose `p` of a frame in the labels of a later frame, given the fits in between (up to and
+/// including the later frame's), whose relabelled pairs are swapped in turn.
+pub(super) fn in_labels_of<'f>(p: &Pose, fits: impl IntoIterator<Item = &'f FrameFit>) -> Pose {
+    let mut p = *p;
+    for f in fits {
+        for &c in &f.relabelled {
+            p = global::swapped(&p, c).expect("a limb pair");
+        }
+    }
+    p
+}
+
+impl Clip<'_> {
+    /// Fit `r` of frame `t` with the limb pairs whose refitted swap has a clearly lower XOR
+    /// (and pins' cost) swapped, and the pairs swapped (one chain of each).
+    pub(super) fn relabel(
+        &self,
+        t: usize,
+        shape: &[f64],
+        rest: &RestShape,
+        targets: &[FrameTarget],
+        mut r: FitResult,
+    ) -> (FitResult, Vec<usize>) {
+        let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
+        let area = area as f64;
+        let no_features = vec![Vec::new(); self.views.len()];
+        let xor = |p: &Pose| self.global_score(rest, p, t, &no_features, None);
+        let screen = FitSettings {
+            iterations: SCREEN_ITERATIONS,
+            ..self.opts.fit.clone()
+        };
+        let mut best = xor(&r.pose);
+        let mut pairs = Vec::new();
+        for c in global::pairs() {
+            let Some(p) = global::swapped(&r.pose, c) else {
+                continue;
+            };
+            if xor(&p) > best + SCREEN * area {
+                continue;
+            }
+            let quick = fit::fit(self.model, shape, &p, targets, &screen, false);
+            if xor(&quick.pose) + 0.5 * MARGIN * area >= best {
+                continue;
+            }
+            let alt = fit::fit(
+                self.model,
+                shape,
+                &quick.pose,
+                targets,
+                &self.opts.fit,
+                false,
+            );
+            let x = xor(&alt.pose) + MARGIN * area;
+            if x < best {
+                (r, best) = (alt, x);
+                pairs.push(c);
+            }
+        }
+        (r, pairs)
+    }
+
+    /// Frames `t` up to `end` (exclusive, at most [`LOOKAHEAD`] beyond t) tracked on from the
+    /// relabelled fit `swapped` of t and from t's fit without relabelling, after the fits
+    /// `done` of the frames before t: the run with the lower [`Clip::run_cost`].
+    pub(super) fn confirm(
+        &self,
+        shape: &[f64],
+        first: &Pose,
+        done: &[FrameFit],
+        swapped: FrameFit,
+        end: usize,
+        timings: &mut Timings,
+    ) -> Vec<FrameFit> {
+        let t = done.len();
+        let end = end.min(t + 1 + LOOKAHEAD);
+        let kept = self.next_fit(shape, first, done, &[], false, timings);
+        let runs = [swapped, kept].map(|f| {
+            let mut run = vec![f];
+            while t + run.len() < end {
+                let next = self.next_fit(shape, first, done, &run, false, timings);
+                run.push(next);
+            }
+            run
+        });
+        let rest = self.model.rest_shape(shape);
+        let [a, b] = runs;
+        if self.run_cost(&rest, t, &a) < self.run_cost(&rest, t, &b) {
+            a
+        } else {
+            b
+        }
+    }
+
+    /// Sum of the global scores of a run's frames after its first (frame `t`), each with the
+    /// features matched to the run's frame before it.
+    fn run_cost(&self, rest: &RestShape, t: usize, run: &[FrameFit]) -> f64 {
+        run.windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                let obs = self.frame_observations(t + i + 1, Some(&w[0].views));
+                self.global_score(rest, &w[1].pose, t + i + 1, &obs, None)
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{silhouette, TrackOptions, View};
+    use super::*;
+    use crate::model::JOINT_COUNT;
+    use crate::synth::{motion::Motion, Scene, SynthOptions};
+
+    /// A walk frame (1.5 px matte noise) fitted locally from its true pose with the legs'
+    /// labels exchanged stays crossed over; relabelling swaps the legs back, near the truth.
+    #[test]
+    fn relabelling_undoes_a_leg_pair_crossed_over() {
+        let model = crate::model::committed();
+        let synth = SynthOptions {
+            motion: Motion::Walk,
+            frames: 16,
+            width: 640,
+            height: 360,
+            mask_noise: 1.5,
+            ..Default::default()
+        };
+        let scene = Scene::new(model, &synth).unwrap();
+        let (frames, mattes) = scene.tracker_inputs(0);
+        let n = frames.len();
+        let opts = TrackOptions::default();
+        let cam = scene.cameras[0].clone();
+        let clip = Clip {
+            model,
+            views: vec![View::new(
+                cam.clone(),
+                &frames,
+                &mattes,
+                vec![Vec::new(); n],
+            )],
+            splits: silhouette::splits(model),
+            opts: &opts,
+            anchor_first: false,
+        };
+        // The frame with the legs furthest apart.
+        let [l, r] = ["l_hip.x", "r_hip.x"].map(|d| Pose::dof(d).unwrap());
+        let apart = |t: usize| (scene.pose(t).0[l] - scene.pose(t).0[r]).abs();
+        let t = (0..n)
+            .max_by(|&a, &b| apart(a).total_cmp(&apart(b)))
+            .unwrap();
+        let truth = scene.pose(t);
+        // Mean 2D joint error against the truth, pixels.
+        let error = |p: &Pose| {
+            let got = model.pose(p, &scene.shape).joints;
+            let want = model.pose(&truth, &scene.shape).joints;
+            let sum: f64 = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| {
+                    let (a, b) = (cam.project(*a), cam.project(*b));
+                    (a[0] - b[0]).hypot(a[1] - b[1])
+                })
+                .sum();
+            sum / JOINT_COUNT as f64
+        };
+        let legs = 2;
+        let crossed = global::swapped(&truth, legs).unwrap();
+        let no_features = vec![Vec::new()];
+        let targets = clip.targets(t, &no_features, None);
+        let fitted = fit::fit(model, &scene.shape, &crossed, &targets, &opts.fit, false);
+        let before = error(&fitted.pose);
+        let rest = model.rest_shape(&scene.shape);
+        let (relabelled, pairs) = clip.relabel(t, &scene.shape, &rest, &targets, fitted);
+        let after = error(&relabelled.pose);
+        println!(
+            "frame {t}: crossed over {before:.2} px, relabelled {after:.2} px, pairs {pairs:?}"
+        );
+        assert_eq!(pairs, vec![legs]);
+        assert!(
+            before > 8.0,
+            "the local fit undid the crossing itself: {before:.2} px"
+        );
+        assert!(after < 3.0, "relabelled: {after:.2} px of mean joint error");
+    }
+}
