@@ -169,6 +169,27 @@ struct Clip<'a> {
     anchor_first: bool,
 }
 
+#[cfg(test)]
+impl<'a> Clip<'a> {
+    /// One view's clip with no pins, for tests.
+    fn monocular(
+        model: &'a BodyModel,
+        cam: &Camera,
+        frames: &'a [Gray],
+        mattes: &'a [Mask],
+        opts: &'a TrackOptions,
+    ) -> Self {
+        let pins = vec![Vec::new(); frames.len()];
+        Clip {
+            model,
+            views: vec![View::new(cam.clone(), frames, mattes, pins)],
+            splits: silhouette::splits(model),
+            opts,
+            anchor_first: false,
+        }
+    }
+}
+
 struct FrameFit {
     pose: Pose,
     error: f64,
@@ -1153,18 +1174,7 @@ mod tests {
         let (frames, mattes) = scene.tracker_inputs(0);
         let opts = TrackOptions::default();
         let cam = scene.cameras[0].clone();
-        let clip = Clip {
-            model,
-            views: vec![View::new(
-                cam.clone(),
-                &frames,
-                &mattes,
-                vec![Vec::new(); n],
-            )],
-            splits: silhouette::splits(model),
-            opts: &opts,
-            anchor_first: false,
-        };
+        let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
         let rest = model.rest_shape(&scene.shape);
         let height = init::matte_extent(&mattes[0])
             .map(|(b, _)| b[3] - b[1])

@@ -132,7 +132,7 @@ impl Clip<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{silhouette, TrackOptions, View};
+    use super::super::TrackOptions;
     use super::*;
     use crate::model::JOINT_COUNT;
     use crate::synth::{motion::Motion, Scene, SynthOptions};
@@ -155,18 +155,7 @@ mod tests {
         let n = frames.len();
         let opts = TrackOptions::default();
         let cam = scene.cameras[0].clone();
-        let clip = Clip {
-            model,
-            views: vec![View::new(
-                cam.clone(),
-                &frames,
-                &mattes,
-                vec![Vec::new(); n],
-            )],
-            splits: silhouette::splits(model),
-            opts: &opts,
-            anchor_first: false,
-        };
+        let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
         // The frame with the legs furthest apart.
         let [l, r] = ["l_hip.x", "r_hip.x"].map(|d| Pose::dof(d).unwrap());
         let apart = |t: usize| (scene.pose(t).0[l] - scene.pose(t).0[r]).abs();
