@@ -13,8 +13,9 @@ use super::fit::{self, FitResult, FitSettings, FrameTarget};
 use super::{global, Clip, FrameFit, Timings};
 use crate::model::{Pose, RestShape};
 
-/// XOR gain (share of the matte area) a refitted swap needs to be tried.
-const MARGIN: f64 = 0.02;
+/// XOR gain (share of the matte area) a refitted swap needs to be tried (on the 21 synthetic
+/// clips 1 %, 2 % and 3 % gave 1.91 %, 2.01 % and 2.06 % of mean joint error).
+const MARGIN: f64 = 0.01;
 /// A swap whose XOR before refitting exceeds the fit's by more than this share of the matte
 /// area is not refitted (a pair seen side by side, which the swap moves across the body).
 const SCREEN: f64 = 0.35;
