@@ -389,17 +389,15 @@ impl Clip<'_> {
             .collect()
     }
 
-    /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit, and
-    /// with `relabel` the limb pairs relabelled ([`Clip::relabel`]). `prev`: the previous
-    /// frame's model views, when there are some; `start` is then the pose predicted for this
-    /// frame and anchors the smoothness prior.
+    /// Local fit, then a particle search on sub-chains that stay wrong, then a local refit.
+    /// `prev`: the previous frame's model views, when there are some; `start` is then the pose
+    /// predicted for this frame and anchors the smoothness prior.
     fn fit_frame(
         &self,
         t: usize,
         shape: &[f64],
         start: &Pose,
         prev: Option<&[ModelView]>,
-        relabel: bool,
         timings: &mut Timings,
     ) -> FrameFit {
         let obs = self.frame_observations(t, prev);
@@ -484,12 +482,6 @@ impl Clip<'_> {
             r = fit::fit(self.model, shape, &pose, &targets, &self.opts.fit, false);
             timings.local += t2.elapsed().as_secs_f64();
         }
-        let mut relabelled = Vec::new();
-        if relabel && prev.is_some() {
-            let t4 = Instant::now();
-            (r, relabelled) = self.relabel(t, shape, &rest, &targets, r);
-            timings.local += t4.elapsed().as_secs_f64();
-        }
         if prev.is_none() && self.views.len() > 1 {
             // The first frame starts from a standing pose with the limbs together, and the
             // local fit may cross a pair over (the left leg taking the right's place). Several
@@ -504,7 +496,7 @@ impl Clip<'_> {
             pose: r.pose,
             error: r.error,
             views: r.views,
-            relabelled,
+            relabelled: Vec::new(),
         }
     }
 
@@ -617,36 +609,39 @@ impl Clip<'_> {
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
         let n = self.frame_count();
+        let rest = relabel.then(|| self.model.rest_shape(shape));
         while out.len() < end {
-            if !progress(stage, out.len(), n) {
+            let t = out.len();
+            if !progress(stage, t, n) {
                 return Err(TrackerError::Aborted);
             }
-            let f = self.next_fit(shape, first, &out, &[], relabel, timings);
-            if f.relabelled.is_empty() || out.len() + 1 == end {
-                out.push(f);
-            } else {
-                let run = self.confirm(shape, first, &out, f, end, timings);
-                out.extend(run);
+            let start = self.predicted(first, &out, &[]);
+            let prev = out.last().map(|f| f.views.as_slice());
+            let f = self.fit_frame(t, shape, &start, prev, timings);
+            let swapped = match (&rest, out.last()) {
+                (Some(rest), Some(prev)) => self.relabel(t, shape, rest, &start, prev, &f, timings),
+                _ => None,
+            };
+            match swapped {
+                None => out.push(f),
+                Some(s) if t + 1 == end => out.push(s),
+                Some(s) => {
+                    let rest = rest.as_ref().expect("relabelling");
+                    let run = self.confirm(shape, rest, first, &out, s, f, end, timings);
+                    out.extend(run);
+                }
             }
         }
         progress(stage, end, n);
         Ok(out)
     }
 
-    /// The fit of the frame after fits `done` and then `tail` (frame 0 from pose `first`),
-    /// from the pose predicted by the two before it in its labels.
-    fn next_fit(
-        &self,
-        shape: &[f64],
-        first: &Pose,
-        done: &[FrameFit],
-        tail: &[FrameFit],
-        relabel: bool,
-        timings: &mut Timings,
-    ) -> FrameFit {
+    /// The pose predicted for the frame after fits `done` and then `tail` (frame 0: pose
+    /// `first`) from the two before it, in its labels.
+    fn predicted(&self, first: &Pose, done: &[FrameFit], tail: &[FrameFit]) -> Pose {
         let t = done.len() + tail.len();
         let at = |k: usize| done.get(k).unwrap_or_else(|| &tail[k - done.len()]);
-        let start = match t {
+        match t {
             0 => *first,
             1 => self.follow_matte(t, &at(0).pose, &at(0).pose),
             _ => {
@@ -654,9 +649,7 @@ impl Clip<'_> {
                 let p = kinematics::predict(&relabel::in_labels_of(&a.pose, [b]), &b.pose, 0.5);
                 self.follow_matte(t, &p, &b.pose)
             }
-        };
-        let prev = t.checked_sub(1).map(|k| at(k).views.as_slice());
-        self.fit_frame(t, shape, &start, prev, relabel, timings)
+        }
     }
 
     /// One scaled orthographic view whose first-frame pose faces away from the camera: the
@@ -1108,7 +1101,7 @@ fn run(
         .iter()
         .take(INIT_CANDIDATES)
         .map(|c| {
-            let f = clip.fit_frame(0, &mean, c, None, false, &mut timings);
+            let f = clip.fit_frame(0, &mean, c, None, &mut timings);
             (clip.initial_score(&f.pose, &f.views), f.pose)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))

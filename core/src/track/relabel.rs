@@ -12,6 +12,7 @@
 use super::fit::{self, FitResult, FitSettings, FrameTarget};
 use super::{global, Clip, FrameFit, Timings};
 use crate::model::{Pose, RestShape};
+use std::time::Instant;
 
 /// XOR gain (share of the matte area) a refitted swap needs to be tried (on the 21 synthetic
 /// clips 1 %, 2 % and 3 % gave 1.91 %, 2.01 % and 2.06 % of mean joint error).
@@ -38,16 +39,42 @@ pub(super) fn in_labels_of<'f>(p: &Pose, fits: impl IntoIterator<Item = &'f Fram
 }
 
 impl Clip<'_> {
-    /// Fit `r` of frame `t` with the limb pairs whose refitted swap has a clearly lower XOR
-    /// (and pins' cost) swapped, and the pairs swapped (one chain of each).
+    /// Fit `f` of frame `t` (predicted as `start`, after fit `prev`) with the limb pairs whose
+    /// refitted swap has a clearly lower XOR (and pins' cost) swapped; none when no pair is.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn relabel(
         &self,
         t: usize,
         shape: &[f64],
         rest: &RestShape,
+        start: &Pose,
+        prev: &FrameFit,
+        f: &FrameFit,
+        timings: &mut Timings,
+    ) -> Option<FrameFit> {
+        let t0 = Instant::now();
+        let obs = self.frame_observations(t, Some(&prev.views));
+        let targets = self.targets(t, &obs, Some(start));
+        let swapped = self.swap_pairs(t, shape, rest, &targets, &f.pose);
+        timings.local += t0.elapsed().as_secs_f64();
+        swapped.map(|(r, pairs)| FrameFit {
+            pose: r.pose,
+            error: r.error,
+            views: r.views,
+            relabelled: pairs,
+        })
+    }
+
+    /// Local fits from the swaps of limb pairs of `pose` (frame `t`), each kept when its XOR
+    /// is clearly lower: the last kept and the pairs swapped (one chain of each).
+    fn swap_pairs(
+        &self,
+        t: usize,
+        shape: &[f64],
+        rest: &RestShape,
         targets: &[FrameTarget],
-        mut r: FitResult,
-    ) -> (FitResult, Vec<usize>) {
+        pose: &Pose,
+    ) -> Option<(FitResult, Vec<usize>)> {
         let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
         let area = area as f64;
         let no_features = vec![Vec::new(); self.views.len()];
@@ -56,10 +83,12 @@ impl Clip<'_> {
             iterations: SCREEN_ITERATIONS,
             ..self.opts.fit.clone()
         };
-        let mut best = xor(&r.pose);
+        let mut best = xor(pose);
+        let mut fit: Option<FitResult> = None;
         let mut pairs = Vec::new();
         for c in global::pairs() {
-            let Some(p) = global::swapped(&r.pose, c) else {
+            let pose = fit.as_ref().map_or(pose, |r| &r.pose);
+            let Some(p) = global::swapped(pose, c) else {
                 continue;
             };
             if xor(&p) > best + SCREEN * area {
@@ -79,39 +108,41 @@ impl Clip<'_> {
             );
             let x = xor(&alt.pose) + MARGIN * area;
             if x < best {
-                (r, best) = (alt, x);
+                (fit, best) = (Some(alt), x);
                 pairs.push(c);
             }
         }
-        (r, pairs)
+        fit.map(|r| (r, pairs))
     }
 
     /// Frames `t` up to `end` (exclusive, at most [`LOOKAHEAD`] beyond t) tracked on from the
-    /// relabelled fit `swapped` of t and from t's fit without relabelling, after the fits
-    /// `done` of the frames before t: the run with the lower [`Clip::run_cost`].
+    /// relabelled fit `swapped` of t and from its fit `kept` without relabelling, after the
+    /// fits `done` of the frames before t: the run with the lower [`Clip::run_cost`].
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn confirm(
         &self,
         shape: &[f64],
+        rest: &RestShape,
         first: &Pose,
         done: &[FrameFit],
         swapped: FrameFit,
+        kept: FrameFit,
         end: usize,
         timings: &mut Timings,
     ) -> Vec<FrameFit> {
         let t = done.len();
         let end = end.min(t + 1 + LOOKAHEAD);
-        let kept = self.next_fit(shape, first, done, &[], false, timings);
-        let runs = [swapped, kept].map(|f| {
+        let [a, b] = [swapped, kept].map(|f| {
             let mut run = vec![f];
             while t + run.len() < end {
-                let next = self.next_fit(shape, first, done, &run, false, timings);
+                let start = self.predicted(first, done, &run);
+                let prev = run.last().map(|f| f.views.as_slice());
+                let next = self.fit_frame(t + run.len(), shape, &start, prev, timings);
                 run.push(next);
             }
             run
         });
-        let rest = self.model.rest_shape(shape);
-        let [a, b] = runs;
-        if self.run_cost(&rest, t, &a) < self.run_cost(&rest, t, &b) {
+        if self.run_cost(rest, t, &a) < self.run_cost(rest, t, &b) {
             a
         } else {
             b
@@ -185,7 +216,9 @@ mod tests {
         let fitted = fit::fit(model, &scene.shape, &crossed, &targets, &opts.fit, false);
         let before = error(&fitted.pose);
         let rest = model.rest_shape(&scene.shape);
-        let (relabelled, pairs) = clip.relabel(t, &scene.shape, &rest, &targets, fitted);
+        let (relabelled, pairs) = clip
+            .swap_pairs(t, &scene.shape, &rest, &targets, &fitted.pose)
+            .expect("a pair relabelled");
         let after = error(&relabelled.pose);
         println!(
             "frame {t}: crossed over {before:.2} px, relabelled {after:.2} px, pairs {pairs:?}"
