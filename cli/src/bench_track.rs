@@ -37,6 +37,9 @@ pub struct TrackBench {
     /// Synthetic clip: matte edge noise (pixels).
     #[arg(long, default_value_t = 1.5)]
     pub mask_noise: f64,
+    /// Do not repair bad stretches (as `track --no-repair`), to time the repair side by side.
+    #[arg(long)]
+    pub no_repair: bool,
 }
 
 fn synthetic(b: &TrackBench) -> Result<(Vec<Gray>, Vec<Mask>), String> {
@@ -74,7 +77,10 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
         &mattes,
         1,
         25.0,
-        &TrackOptions::default(),
+        &TrackOptions {
+            repair: !b.no_repair,
+            ..Default::default()
+        },
         &|_, _, _| true,
     )
     .map_err(|e| e.to_string())?;
@@ -95,13 +101,14 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
             "keyframes": t.keyframes / n,
             "local": t.local / n,
             "global": t.global / n,
+            "repair": t.repair / n,
         },
     });
     if b.json {
         println!("{out}");
     } else {
         println!(
-            "{} frames {}×{}: {:.3} s/frame (features {:.3}, keyframes {:.3}, local {:.3}, global {:.3})",
+            "{} frames {}×{}: {:.3} s/frame (features {:.3}, keyframes {:.3}, local {:.3}, global {:.3}, repair {:.3})",
             frames.len(),
             frames[0].width,
             frames[0].height,
@@ -109,7 +116,8 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
             t.features / n,
             t.keyframes / n,
             t.local / n,
-            t.global / n
+            t.global / n,
+            t.repair / n
         );
     }
     Ok(())

@@ -46,6 +46,10 @@ pub struct TrackArgs {
     /// from their swap, and a clearly better swap confirmed over the next frames is kept).
     #[arg(long)]
     no_relabel: bool,
+    /// Do not repair bad stretches (monocular: frames whose silhouette fits clearly worse
+    /// than the clip's usual are tracked again backward from the good frame after them).
+    #[arg(long)]
+    no_repair: bool,
     /// User pins, a JSON array of `{"frame": N, "view": 0, "vertex": V, "image": [x, y]}`:
     /// model vertex V projects to pixel position (x, y) (origin top-left, pixel centres at
     /// +0.5) at frame N of view 0, 1, … They are fitted with high weight and kept in the
@@ -213,6 +217,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         keyframes: a.keyframes,
         settle: a.settle,
         relabel: !a.no_relabel,
+        repair: !a.no_repair,
         pins: a
             .pins
             .as_deref()

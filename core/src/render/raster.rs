@@ -51,6 +51,7 @@ impl Window {
 /// What the rasteriser sees at each pixel of an image. The buffers cover only the window
 /// around the drawn triangles (the body is a small part of a frame); every pixel outside it
 /// shows no triangle. Accessors take image pixel indices.
+#[derive(Clone)]
 pub struct Visibility {
     pub width: usize,
     pub height: usize,

@@ -75,6 +75,7 @@ pub struct FrameTarget<'a> {
 }
 
 /// Model silhouette at a pose: visibility and the contour pixels.
+#[derive(Clone)]
 pub struct ModelView {
     pub vis: Visibility,
     pub contour: Vec<usize>,

@@ -11,6 +11,7 @@ pub mod kinematics;
 pub mod klt;
 pub mod mask;
 mod relabel;
+mod repair;
 pub mod retrack;
 pub mod silhouette;
 pub mod smooth;
@@ -22,6 +23,7 @@ use crate::trackfile::{FrameTrack, Pin, Track, ViewFit};
 use fit::{FitSettings, FrameTarget, ModelView, SurfaceObs};
 use image::Gray;
 use mask::Mask;
+use std::ops::RangeInclusive;
 use std::time::Instant;
 
 #[derive(Clone, Debug)]
@@ -41,6 +43,9 @@ pub struct TrackOptions {
     /// Refit limb pairs from their swap in every frame of a monocular pass, to undo a pair
     /// crossed over with its labels exchanged (see `relabel`).
     pub relabel: bool,
+    /// Track the bad stretches of a monocular track again backward, from the good frame after
+    /// each (see `repair`).
+    pub repair: bool,
     pub solve_shape: bool,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
@@ -57,6 +62,7 @@ impl Default for TrackOptions {
             chain_threshold: 2.0,
             swap_margin: 0.01,
             relabel: true,
+            repair: true,
             solve_shape: true,
             pins: Vec::new(),
         }
@@ -142,6 +148,8 @@ pub struct Timings {
     pub keyframes: f64,
     pub local: f64,
     pub global: f64,
+    /// Tracking bad stretches again backward (`repair`), its features and fits included.
+    pub repair: f64,
 }
 
 /// Progress callback: (stage, done, total) → keep going?
@@ -190,6 +198,7 @@ impl<'a> Clip<'a> {
     }
 }
 
+#[derive(Clone)]
 struct FrameFit {
     pose: Pose,
     error: f64,
@@ -217,6 +226,22 @@ impl<'a> View<'a> {
                 .collect(),
             pins,
             features: klt::trajectories(frames, mattes),
+        }
+    }
+
+    /// This view's `frames` in reverse order, over `mattes` (its own of those frames,
+    /// reversed): the feature trajectories run backward.
+    fn reversed<'b>(&self, frames: RangeInclusive<usize>, mattes: &'b [Mask]) -> View<'b> {
+        fn rev<T: Clone>(v: &[T], frames: &RangeInclusive<usize>) -> Vec<T> {
+            v[frames.clone()].iter().rev().cloned().collect()
+        }
+        View {
+            cam: self.cam.clone(),
+            mattes,
+            contours: rev(&self.contours, &frames),
+            centroids: rev(&self.centroids, &frames),
+            pins: rev(&self.pins, &frames),
+            features: rev(&self.features, &frames),
         }
     }
 
@@ -1126,6 +1151,9 @@ fn run(
         mean
     };
     let mut fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
+    if opts.repair && inputs.len() == 1 {
+        fits = clip.repair(&shape, fits, progress, &mut timings)?;
+    }
     clip.settle(&shape, &mut fits, progress, &mut timings)?;
     let cams = clip.views.iter().map(|v| v.cam.clone()).collect();
     let mut track = Track::new(model.hash(), cams, shape, frame_rate);

@@ -38,6 +38,23 @@ pub(super) fn in_labels_of<'f>(p: &Pose, fits: impl IntoIterator<Item = &'f Fram
     p
 }
 
+/// The limb pairs (a chain of each) to swap in pose `p` for its labels to follow pose `prev`
+/// of the frame before: those whose swap brings `p`'s angles nearer `prev`'s.
+pub(super) fn nearest_labels(prev: &Pose, p: &Pose) -> Vec<usize> {
+    let distance =
+        |q: &Pose| -> f64 { q.0.iter().zip(&prev.0).map(|(a, b)| (a - b).powi(2)).sum() };
+    let mut p = *p;
+    let mut pairs = Vec::new();
+    for c in global::pairs() {
+        let q = global::swapped(&p, c).expect("a limb pair");
+        if distance(&q) < distance(&p) {
+            p = q;
+            pairs.push(c);
+        }
+    }
+    pairs
+}
+
 impl Clip<'_> {
     /// Fit `f` of frame `t` (predicted as `start`, after fit `prev`) with the limb pairs whose
     /// refitted swap has a clearly lower XOR (and pins' cost) swapped; none when no pair is.

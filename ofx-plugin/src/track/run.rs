@@ -30,7 +30,9 @@ fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
         "facing" => Some((0.1, 0.1)),
         "initial pass" => Some((0.2, 0.25)),
         "keyframes" => Some((0.45, 0.2)),
-        "frames" => Some((0.65, 0.25)),
+        "frames" => Some((0.65, 0.2)),
+        // Monocular clips only: bad stretches tracked again backward.
+        "repairing" => Some((0.85, 0.05)),
         "settling" => Some((0.9, 0.1)),
         _ => None,
     }
@@ -162,6 +164,7 @@ mod tests {
             "initial pass",
             "keyframes",
             "frames",
+            "repairing",
             "settling",
         ];
         for stage in stages {

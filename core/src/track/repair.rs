@@ -1,0 +1,237 @@
+//! Repairing the bad stretches of a monocular track from their far side. A pass tracks each
+//! frame from the one before, so a frame fitted wrong (a first frame fitted facing 90° off, a
+//! limb left behind) leads the frames after it astray until the fit finds its way back. Those
+//! stretches show as frames whose silhouette XOR is well above the clip's usual: each is
+//! tracked again backward, from the good frame after it, and the frames from where the
+//! backward run is better to the stretch's end take its fits, if that lowers their XOR (and
+//! pins' cost) clearly. The backward run is a pass over the reversed clip (the feature
+//! trajectories run backward), with relabelling.
+
+use super::{relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
+use crate::model::{Pose, RestShape};
+use crate::track::mask::Mask;
+use std::time::Instant;
+
+/// A frame is bad when its XOR exceeds the clip's median by this share of its matte area.
+const BAD: f64 = 0.04;
+/// Bad frames at most this many frames apart are one stretch.
+const GAP: usize = 2;
+/// Frames a backward run goes on past its stretch's first frame (the bad frames' XOR can
+/// undercount the stretch where the fit strays slowly).
+const BEYOND: usize = 4;
+/// XOR gain (share of the matte area, per frame replaced) the backward run needs.
+const GAIN: f64 = 0.01;
+
+impl Clip<'_> {
+    /// Track `fits` (a pass over this one-view clip) with its bad stretches repaired by
+    /// backward runs.
+    pub(super) fn repair(
+        &self,
+        shape: &[f64],
+        mut fits: Vec<FrameFit>,
+        progress: Progress,
+        timings: &mut Timings,
+    ) -> Result<Vec<FrameFit>, TrackerError> {
+        let t0 = Instant::now();
+        let n = fits.len();
+        let rest = self.model.rest_shape(shape);
+        let area = |t: usize| self.views[0].mattes[t].area().max(1) as f64;
+        let mut xor: Vec<f64> = (0..n)
+            .map(|t| self.xor_score(&rest, &fits[t].pose, t))
+            .collect();
+        let stretches = bad_stretches(&xor, &(0..n).map(area).collect::<Vec<_>>());
+        if stretches.is_empty() {
+            timings.repair += t0.elapsed().as_secs_f64();
+            return Ok(fits);
+        }
+        let view = &self.views[0];
+        // The frames each backward run tracks (for the progress bar).
+        let span = |(a, b): (usize, usize)| (b + 1).min(n - 1) - a.saturating_sub(BEYOND);
+        let total: usize = stretches.iter().copied().map(span).sum();
+        let mut tracked = 0;
+        for &(a, b) in stretches.iter().rev() {
+            // The run starts at the frame after the stretch (the last frame at the clip's end),
+            // predicted from the frame after that, and goes down to frame `low`.
+            let start = (b + 1).min(n - 1);
+            let top = (start + 1).min(n - 1);
+            let low = a.saturating_sub(BEYOND);
+            // Frames low..=top reversed: index k is clip frame top − k.
+            let mattes: Vec<Mask> = view.mattes[low..=top].iter().rev().cloned().collect();
+            let back = Clip {
+                model: self.model,
+                views: vec![view.reversed(low..=top, &mattes)],
+                splits: silhouette::splits(self.model),
+                opts: self.opts,
+                anchor_first: true,
+            };
+            let r = |t: usize| top - t;
+            // The run's first frames, each relabelling recorded against the frame after it.
+            let done: Vec<FrameFit> = (start..=top)
+                .rev()
+                .map(|t| FrameFit {
+                    relabelled: match t < top {
+                        true => fits[t + 1].relabelled.clone(),
+                        false => Vec::new(),
+                    },
+                    ..fits[t].clone()
+                })
+                .collect();
+            let skip = done.len();
+            let report = |_: &str, k: usize, _: usize| {
+                progress("repairing", tracked + k.saturating_sub(skip), total)
+            };
+            let run = back.pass_from(
+                shape,
+                done,
+                &fits[top].pose,
+                r(low) + 1,
+                self.opts.relabel,
+                &report,
+                "repairing",
+                &mut Timings::default(),
+            )?;
+            tracked += start - low;
+            // The backward run's XOR at frames low..start, and the first frame j of the
+            // replaced frames j..start: the largest gain over the need.
+            let run_xor: Vec<f64> = (low..start)
+                .map(|t| back.xor_score(&rest, &run[r(t)].pose, r(t)))
+                .collect();
+            let (mut best, mut j, mut sum) = (0.0, start, 0.0);
+            for t in (low..start).rev() {
+                sum += xor[t] - run_xor[t - low] - GAIN * area(t);
+                if sum > best {
+                    (best, j) = (sum, t);
+                }
+            }
+            if j == start {
+                continue;
+            }
+            for t in j..start {
+                fits[t] = run[r(t)].clone();
+                xor[t] = run_xor[t - low];
+            }
+            // Relabelling in clip order: frame t against frame t − 1.
+            for t in j + 1..=start {
+                fits[t].relabelled = run[r(t - 1)].relabelled.clone();
+            }
+            fits[j].relabelled = match j {
+                0 => Vec::new(),
+                _ => relabel::nearest_labels(&fits[j - 1].pose, &fits[j].pose),
+            };
+        }
+        progress("repairing", total, total);
+        timings.repair += t0.elapsed().as_secs_f64();
+        Ok(fits)
+    }
+
+    /// A pose's silhouette XOR at frame t plus its pins' cost, in the global score's units.
+    fn xor_score(&self, rest: &RestShape, pose: &Pose, t: usize) -> f64 {
+        let no_features = vec![Vec::new(); self.views.len()];
+        self.global_score(rest, pose, t, &no_features, None)
+    }
+}
+
+/// The stretches (first and last frame) of frames whose score `xor` exceeds the median share
+/// of the matte `area` by [`BAD`], joined across gaps of up to [`GAP`] frames.
+fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
+    let shares: Vec<f64> = xor.iter().zip(area).map(|(x, a)| x / a).collect();
+    let mut sorted = shares.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let mut out: Vec<(usize, usize)> = Vec::new();
+    for t in (0..shares.len()).filter(|&t| shares[t] > median + BAD) {
+        match out.last_mut() {
+            Some(s) if t - s.1 <= GAP + 1 => s.1 = t,
+            _ => out.push((t, t)),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{fit, TrackOptions};
+    use super::*;
+    use crate::model::JOINT_COUNT;
+    use crate::synth::{motion::Motion, Scene, SynthOptions};
+
+    /// A walk (1.5 px matte noise) whose first frames were fitted from a start turned 90° away
+    /// (as a first fit can be): the repair tracks them again backward from the good frame
+    /// after them, near the truth, and leaves the good frames as they were.
+    #[test]
+    fn repair_refits_a_bad_start_from_the_frames_after_it() {
+        let model = crate::model::committed();
+        let synth = SynthOptions {
+            motion: Motion::Walk,
+            frames: 14,
+            width: 640,
+            height: 360,
+            mask_noise: 1.5,
+            ..Default::default()
+        };
+        let scene = Scene::new(model, &synth).unwrap();
+        let (frames, mattes) = scene.tracker_inputs(0);
+        let n = frames.len();
+        let opts = TrackOptions::default();
+        let cam = scene.cameras[0].clone();
+        let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
+        // Mean 2D joint error against the truth at frame t, pixels.
+        let error = |t: usize, p: &Pose| {
+            let got = model.pose(p, &scene.shape).joints;
+            let want = model.pose(&scene.pose(t), &scene.shape).joints;
+            let sum: f64 = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| {
+                    let (a, b) = (cam.project(*a), cam.project(*b));
+                    (a[0] - b[0]).hypot(a[1] - b[1])
+                })
+                .sum();
+            sum / JOINT_COUNT as f64
+        };
+        let bad = 5;
+        let no_features = vec![Vec::new()];
+        let fits: Vec<FrameFit> = (0..n)
+            .map(|t| {
+                let mut start = scene.pose(t);
+                if t < bad {
+                    start.0[4] += std::f64::consts::FRAC_PI_2;
+                }
+                let targets = clip.targets(t, &no_features, None);
+                let r = fit::fit(model, &scene.shape, &start, &targets, &opts.fit, false);
+                FrameFit {
+                    pose: r.pose,
+                    error: r.error,
+                    views: r.views,
+                    relabelled: Vec::new(),
+                }
+            })
+            .collect();
+        let before: Vec<f64> = (0..n).map(|t| error(t, &fits[t].pose)).collect();
+        let kept: Vec<Pose> = fits[bad + 1..].iter().map(|f| f.pose).collect();
+        let mut timings = Timings::default();
+        let fits = clip
+            .repair(&scene.shape, fits, &|_, _, _| true, &mut timings)
+            .unwrap();
+        let after: Vec<f64> = (0..n).map(|t| error(t, &fits[t].pose)).collect();
+        println!("before {before:.1?}\nafter {after:.1?}");
+        let mean = |e: &[f64]| e.iter().sum::<f64>() / e.len() as f64;
+        assert!(mean(&before[..bad]) > 10.0, "the bad start: {before:.1?}");
+        assert!(mean(&after[..bad]) < 3.0, "repaired: {after:.1?}");
+        let same = fits[bad + 1..].iter().zip(&kept).all(|(f, p)| f.pose == *p);
+        assert!(same, "the good frames after the stretch changed");
+    }
+
+    #[test]
+    fn bad_frames_form_stretches_across_short_gaps() {
+        let area = vec![100.0; 12];
+        let mut xor = vec![10.0; 12];
+        for t in [0, 1, 5, 8, 9] {
+            xor[t] = 20.0;
+        }
+        // Frames 5 and 8 are 2 good frames apart: one stretch; 1 and 5 are 3 apart: two.
+        assert_eq!(bad_stretches(&xor, &area), vec![(0, 1), (5, 9)]);
+        xor[5] = 13.0;
+        assert_eq!(bad_stretches(&xor, &area), vec![(0, 1), (8, 9)]);
+    }
+}
