@@ -406,8 +406,9 @@ fn the_twist_prior_keeps_the_spine_and_limbs_from_twisting() {
          twist error {twist_without:.1}° → {twist_with:.1}°; worst pelvis yaw error \
          {yaw_without:.1}° → {yaw_with:.1}°"
     );
-    // Measured: 6.44 → 2.58 cm, 25.4° → 0.8°, 6.5° → 5.1°.
-    assert!(with < 3.5 && with < 0.6 * without, "{without} → {with} cm");
+    // Measured: 3.31 → 2.01 cm, 17.8° → 0.5°, 3.7° → 1.6° (before the arm prior, which does
+    // part of its work: 6.44 → 2.58 cm, 25.4° → 0.8°, 6.5° → 5.1°).
+    assert!(with < 3.5 && with < 0.7 * without, "{without} → {with} cm");
     assert!(
         twist_with < 3.0 && twist_with < 0.2 * twist_without,
         "{twist_without}° → {twist_with}°"
@@ -424,6 +425,68 @@ fn several_views_follow_a_jog_with_a_weaker_smoothness_prior() {
     let weak = jog.joint_error_cm(&jog.tracked);
     let mono = jog.joint_error_cm(&jog.track(|o| o.fit.w_smooth_views = o.fit.w_smooth));
     println!("4-view jog: 3D joint error {mono:.2} cm at the monocular weight → {weak:.2} cm");
-    // Measured: 4.26 → 2.58 cm.
+    // Measured: 3.60 → 2.01 cm (4.26 → 2.58 cm before the arm prior).
     assert!(weak < 0.8 * mono, "{mono} → {weak} cm");
+}
+
+/// The arm prior: an arm in front of or behind the torso is hardly seen by one view's
+/// silhouette, and without the prior the fit folds it out of sight (the upper arm raised, the
+/// elbow fully bent). A 16-frame 320×180 monocular jog (seed 1, 1.5 px of matte noise) with and
+/// without it: the elbows' mean 2D error against the truth.
+#[test]
+fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
+    use bodyreshape_core::model::skeleton::joint::{L_ELBOW, R_ELBOW};
+    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+    use bodyreshape_core::track::track;
+    let opts = SynthOptions {
+        motion: Motion::Jog,
+        frames: 16,
+        width: 320,
+        height: 180,
+        mask_noise: 1.5,
+        ..Default::default()
+    };
+    let scene = Scene::new(model(), &opts).unwrap();
+    let (frames, mattes) = scene.tracker_inputs(0);
+    let truth = scene.track();
+    let tracked = |w_arm: f64| {
+        let mut o = TrackOptions::default();
+        o.fit.w_arm = w_arm;
+        track(
+            model(),
+            &frames,
+            &mattes,
+            truth.first_frame,
+            25.0,
+            &o,
+            &|_, _, _| true,
+        )
+        .unwrap()
+        .0
+    };
+    // Mean 2D error (pixels) of joints `joints` over the clip.
+    let error = |t: &Track, joints: &[usize]| {
+        let (cam, tcam) = (&t.views[0], &truth.views[0]);
+        let mut sum = 0.0;
+        for (f, g) in t.frames.iter().zip(&truth.frames) {
+            let a = model().pose(&f.pose, &t.shape).joints;
+            let b = model().pose(&g.pose, &truth.shape).joints;
+            for &j in joints {
+                let (p, q) = (cam.project(a[j]), tcam.project(b[j]));
+                sum += (p[0] - q[0]).hypot(p[1] - q[1]);
+            }
+        }
+        sum / (t.frames.len() * joints.len()) as f64
+    };
+    let all: Vec<usize> = (0..bodyreshape_core::model::JOINT_COUNT).collect();
+    let (with, without) = (tracked(0.5), tracked(0.0));
+    let elbows = [L_ELBOW, R_ELBOW];
+    let (e_with, e_without) = (error(&with, &elbows), error(&without, &elbows));
+    let (j_with, j_without) = (error(&with, &all), error(&without, &all));
+    println!(
+        "monocular jog: elbows {e_without:.2} → {e_with:.2} px with the arm prior, all joints \
+         {j_without:.2} → {j_with:.2} px"
+    );
+    assert!(e_with < 0.5 * e_without, "elbows {e_without} → {e_with} px");
+    assert!(j_with < j_without, "all joints {j_without} → {j_with} px");
 }

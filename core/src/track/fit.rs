@@ -41,6 +41,9 @@ pub struct FitSettings {
     /// Residual per radian of the [`TWISTS`] away from none, per square root of the number of
     /// silhouette residuals.
     pub w_twist: f64,
+    /// Residual per radian of the shoulders' swing and spread ([`ARM_HANG`]) away from the
+    /// standing pose's, per square root of the number of silhouette residuals.
+    pub w_arm: f64,
     /// Correspondences farther than this (pixels) are ignored.
     pub max_distance: f64,
 }
@@ -57,6 +60,7 @@ impl Default for FitSettings {
             w_smooth_views: 0.3,
             w_shape_prior: 3.0,
             w_twist: 2.0,
+            w_arm: 0.5,
             max_distance: 80.0,
         }
     }
@@ -420,7 +424,16 @@ pub const TWISTS: [&str; 5] = [
     "r_hip.y",
 ];
 
-/// Priors: smoothness to the previous frame, twists, shape Mahalanobis.
+/// The shoulder angles the arm prior holds near the standing pose's (arms hanging): the
+/// forward swing and the sideways spread of each upper arm.
+pub const ARM_HANG: [&str; 4] = [
+    "l_shoulder.x",
+    "r_shoulder.x",
+    "l_shoulder.z",
+    "r_shoulder.z",
+];
+
+/// Priors: smoothness to the previous frame, twists, arms, shape Mahalanobis.
 fn add_priors(
     ne: &mut Normal,
     pose: &Pose,
@@ -469,6 +482,18 @@ fn add_priors(
         let mut j = vec![0.0; np];
         j[d] = wgt;
         ne.add(wgt * pose.0[d], &j);
+    }
+    // Arms: an arm in front of or behind the torso is hardly seen by the silhouette, and the
+    // fit folded it out of sight (jog seed 6: the far upper arm raised 125° forward with the
+    // elbow fully bent, its elbow 46 px off the truth over the whole clip); held near hanging
+    // unless the data say otherwise.
+    let standing = Pose::standing();
+    for name in ARM_HANG {
+        let d = Pose::dof(name).expect("known DOF");
+        let wgt = s.w_arm * data;
+        let mut j = vec![0.0; np];
+        j[d] = wgt;
+        ne.add(wgt * (pose.0[d] - standing.0[d]), &j);
     }
     if with_shape {
         for k in 0..m {

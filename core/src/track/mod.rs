@@ -679,8 +679,8 @@ impl Clip<'_> {
 
     /// One scaled orthographic view whose first-frame pose faces away from the camera: the
     /// first frames tracked from that pose and from its depth mirror (the same silhouette,
-    /// facing the camera), and the mirror's run kept if its [`Clip::depth_cost`] is lower by
-    /// [`DEPTH_SWITCH_MARGIN`]. The silhouettes cannot tell the two apart; the features can,
+    /// facing the camera), and the mirror's run kept unless the first run's [`Clip::depth_cost`]
+    /// is lower by [`DEPTH_SWITCH_MARGIN`]. The silhouettes cannot tell the two apart; the features can,
     /// where the body hides part of itself (a leg crossing in front of the other) or turns (its
     /// front and back surfaces move apart in the image). Otherwise no frames are returned: on
     /// real footage the features turned a player who faces the camera away.
@@ -723,10 +723,10 @@ impl Clip<'_> {
             self.depth_cost(&rest, &first),
             self.depth_cost(&rest, &second),
         );
-        Ok(if b < (1.0 - DEPTH_SWITCH_MARGIN) * a {
-            second
-        } else {
+        Ok(if a < (1.0 - DEPTH_SWITCH_MARGIN) * b {
             first
+        } else {
+            second
         })
     }
 
@@ -962,9 +962,10 @@ const SETTLE_SWEEPS: usize = 2;
 const SETTLE_ITERATIONS: usize = 4;
 
 /// Frames a monocular clip whose first fit faces away is tracked both ways (as it faces and as
-/// its depth mirror) before the better is kept, and the share by which the mirror's features
-/// must fit better to be taken: the evidence is weak (on synthetic jogs, walks and turns, right
-/// turns-round won by 13–39 %, 9.6 % on the unit test's clip, and a wrong one by 2.7 %).
+/// its depth mirror) before the better is kept, and the share by which the features must fit
+/// the run facing away better for it to be kept: the evidence is weak (on synthetic jogs, walks
+/// and turns, right turns-round won by 13–39 %, 9.6 % on the unit test's clip, and a wrong one
+/// by 2.7 %), and ties go to facing the camera, as at the first frame.
 const DEPTH_PROBE_FRAMES: usize = 12;
 const DEPTH_SWITCH_MARGIN: f64 = 0.05;
 
