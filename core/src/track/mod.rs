@@ -198,6 +198,48 @@ impl<'a> Clip<'a> {
     }
 }
 
+/// What the tracker's unit tests share.
+#[cfg(test)]
+mod testing {
+    use crate::camera::Camera;
+    use crate::model::{BodyModel, Pose, JOINT_COUNT};
+    use crate::synth::{motion::Motion, Scene, SynthOptions};
+
+    /// A synthetic 640×360 walk of `frames` frames with 1.5 px of matte noise.
+    pub fn walk(model: &BodyModel, frames: usize) -> Scene<'_> {
+        let synth = SynthOptions {
+            motion: Motion::Walk,
+            frames,
+            width: 640,
+            height: 360,
+            mask_noise: 1.5,
+            ..Default::default()
+        };
+        Scene::new(model, &synth).unwrap()
+    }
+
+    /// Mean 2D joint error (pixels) of pose `p` against pose `truth` of body `shape` in `cam`.
+    pub fn joint_error(
+        model: &BodyModel,
+        cam: &Camera,
+        shape: &[f64],
+        p: &Pose,
+        truth: &Pose,
+    ) -> f64 {
+        let got = model.pose(p, shape).joints;
+        let want = model.pose(truth, shape).joints;
+        let sum: f64 = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| {
+                let (a, b) = (cam.project(*a), cam.project(*b));
+                (a[0] - b[0]).hypot(a[1] - b[1])
+            })
+            .sum();
+        sum / JOINT_COUNT as f64
+    }
+}
+
 #[derive(Clone)]
 struct FrameFit {
     pose: Pose,

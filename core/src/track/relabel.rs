@@ -181,25 +181,15 @@ impl Clip<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::TrackOptions;
+    use super::super::{testing, TrackOptions};
     use super::*;
-    use crate::model::JOINT_COUNT;
-    use crate::synth::{motion::Motion, Scene, SynthOptions};
 
     /// A walk frame (1.5 px matte noise) fitted locally from its true pose with the legs'
     /// labels exchanged stays crossed over; relabelling swaps the legs back, near the truth.
     #[test]
     fn relabelling_undoes_a_leg_pair_crossed_over() {
         let model = crate::model::committed();
-        let synth = SynthOptions {
-            motion: Motion::Walk,
-            frames: 16,
-            width: 640,
-            height: 360,
-            mask_noise: 1.5,
-            ..Default::default()
-        };
-        let scene = Scene::new(model, &synth).unwrap();
+        let scene = testing::walk(model, 16);
         let (frames, mattes) = scene.tracker_inputs(0);
         let n = frames.len();
         let opts = TrackOptions::default();
@@ -212,20 +202,7 @@ mod tests {
             .max_by(|&a, &b| apart(a).total_cmp(&apart(b)))
             .unwrap();
         let truth = scene.pose(t);
-        // Mean 2D joint error against the truth, pixels.
-        let error = |p: &Pose| {
-            let got = model.pose(p, &scene.shape).joints;
-            let want = model.pose(&truth, &scene.shape).joints;
-            let sum: f64 = got
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| {
-                    let (a, b) = (cam.project(*a), cam.project(*b));
-                    (a[0] - b[0]).hypot(a[1] - b[1])
-                })
-                .sum();
-            sum / JOINT_COUNT as f64
-        };
+        let error = |p: &Pose| testing::joint_error(model, &cam, &scene.shape, p, &truth);
         let legs = 2;
         let crossed = global::swapped(&truth, legs).unwrap();
         let no_features = vec![Vec::new()];

@@ -150,10 +150,8 @@ fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{fit, TrackOptions};
+    use super::super::{fit, testing, TrackOptions};
     use super::*;
-    use crate::model::JOINT_COUNT;
-    use crate::synth::{motion::Motion, Scene, SynthOptions};
 
     /// A walk (1.5 px matte noise) whose first frames were fitted from a start turned 90° away
     /// (as a first fit can be): the repair tracks them again backward from the good frame
@@ -161,34 +159,14 @@ mod tests {
     #[test]
     fn repair_refits_a_bad_start_from_the_frames_after_it() {
         let model = crate::model::committed();
-        let synth = SynthOptions {
-            motion: Motion::Walk,
-            frames: 14,
-            width: 640,
-            height: 360,
-            mask_noise: 1.5,
-            ..Default::default()
-        };
-        let scene = Scene::new(model, &synth).unwrap();
+        let scene = testing::walk(model, 14);
         let (frames, mattes) = scene.tracker_inputs(0);
         let n = frames.len();
         let opts = TrackOptions::default();
         let cam = scene.cameras[0].clone();
         let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
-        // Mean 2D joint error against the truth at frame t, pixels.
-        let error = |t: usize, p: &Pose| {
-            let got = model.pose(p, &scene.shape).joints;
-            let want = model.pose(&scene.pose(t), &scene.shape).joints;
-            let sum: f64 = got
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| {
-                    let (a, b) = (cam.project(*a), cam.project(*b));
-                    (a[0] - b[0]).hypot(a[1] - b[1])
-                })
-                .sum();
-            sum / JOINT_COUNT as f64
-        };
+        let error =
+            |t: usize, p: &Pose| testing::joint_error(model, &cam, &scene.shape, p, &scene.pose(t));
         let bad = 5;
         let no_features = vec![Vec::new()];
         let fits: Vec<FrameFit> = (0..n)
