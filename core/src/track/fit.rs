@@ -172,6 +172,17 @@ impl Normal {
             }
         }
     }
+
+    /// A residual `w · value` of parameter `i` alone (its Jacobian row is `w` at `i`), as
+    /// [`Normal::add`] takes it without the row.
+    fn add_one(&mut self, i: usize, w: f64, value: f64) {
+        let r = w * value;
+        self.cost += r * r;
+        if w != 0.0 {
+            self.g[i] += w * r;
+            self.h[(i, i)] += w * w;
+        }
+    }
 }
 
 /// Posed surface points with their Jacobians (pose columns, then shape columns).
@@ -442,8 +453,7 @@ fn add_priors(
     s: &FitSettings,
     with_shape: bool,
 ) {
-    let np = ne.g.len();
-    let m = np - POSE_DOFS;
+    let m = ne.g.len() - POSE_DOFS;
     let Some(first) = targets.first() else {
         return;
     };
@@ -462,15 +472,12 @@ fn add_priors(
         for d in 0..POSE_DOFS {
             // Root translation in pixels, at a third of the angular weight.
             let unit = if d < 3 { scale / 3.0 } else { 1.0 };
-            let wgt = w_smooth * data * unit;
-            let mut j = vec![0.0; np];
-            j[d] = wgt;
             let diff = if (3..6).contains(&d) {
                 root[d - 3]
             } else {
                 pose.0[d] - prev.0[d]
             };
-            ne.add(wgt * diff, &j);
+            ne.add_one(d, w_smooth * data * unit, diff);
         }
     }
     // Twists: silhouettes hardly see a rotation about the vertical through the spine, a
@@ -478,10 +485,7 @@ fn add_priors(
     // both legs twisted back); held near none unless the data say otherwise.
     for name in TWISTS {
         let d = Pose::dof(name).expect("known DOF");
-        let wgt = s.w_twist * data;
-        let mut j = vec![0.0; np];
-        j[d] = wgt;
-        ne.add(wgt * pose.0[d], &j);
+        ne.add_one(d, s.w_twist * data, pose.0[d]);
     }
     // Arms: an arm in front of or behind the torso is hardly seen by the silhouette, and the
     // fit folded it out of sight (jog seed 6: the far upper arm raised 125° forward with the
@@ -490,16 +494,11 @@ fn add_priors(
     let standing = Pose::standing();
     for name in ARM_HANG {
         let d = Pose::dof(name).expect("known DOF");
-        let wgt = s.w_arm * data;
-        let mut j = vec![0.0; np];
-        j[d] = wgt;
-        ne.add(wgt * (pose.0[d] - standing.0[d]), &j);
+        ne.add_one(d, s.w_arm * data, pose.0[d] - standing.0[d]);
     }
     if with_shape {
-        for k in 0..m {
-            let mut j = vec![0.0; np];
-            j[POSE_DOFS + k] = s.w_shape_prior;
-            ne.add(s.w_shape_prior * shape[k], &j);
+        for (k, &c) in shape.iter().enumerate().take(m) {
+            ne.add_one(POSE_DOFS + k, s.w_shape_prior, c);
         }
     }
 }

@@ -251,6 +251,18 @@ struct FrameFit {
     relabelled: Vec<usize>,
 }
 
+impl FrameFit {
+    /// The fit `r` of a frame, with limb pairs `relabelled` against the frame before.
+    fn new(r: fit::FitResult, relabelled: Vec<usize>) -> FrameFit {
+        FrameFit {
+            pose: r.pose,
+            error: r.error,
+            views: r.views,
+            relabelled,
+        }
+    }
+}
+
 impl<'a> View<'a> {
     fn new(
         cam: Camera,
@@ -403,6 +415,14 @@ impl Clip<'_> {
             .enumerate()
             .map(|(v, view)| view.score(self.model, &posed, t, &obs[v], search.map(|s| (s, v))))
             .sum()
+    }
+
+    /// The global score of a pose without its features: the silhouette XOR at frame t plus
+    /// the pins' cost. The features are matched to the previous frame's model and so follow
+    /// its labels; this is the score that judges limb labels and runs fairly.
+    fn xor_score(&self, rest: &crate::model::RestShape, pose: &Pose, t: usize) -> f64 {
+        let no_features = vec![Vec::new(); self.views.len()];
+        self.global_score(rest, pose, t, &no_features, None)
     }
 
     /// Every view's target at frame t; `anchor` holds the pose near it (smoothness prior).
@@ -559,12 +579,7 @@ impl Clip<'_> {
             r = self.refit_swaps(&refit, r, &pairs, None);
             timings.local += t3.elapsed().as_secs_f64();
         }
-        FrameFit {
-            pose: r.pose,
-            error: r.error,
-            views: r.views,
-            relabelled: Vec::new(),
-        }
+        FrameFit::new(r, Vec::new())
     }
 
     /// The predicted pose with its image-plane root motion taken from the matte's centroid
@@ -648,12 +663,7 @@ impl Clip<'_> {
                 let obs = self.frame_observations(t, prev);
                 let targets = self.targets(t, &obs, Some(&anchor));
                 let r = fit::fit(self.model, shape, &fits[t].pose, &targets, &s, false);
-                fits[t] = FrameFit {
-                    pose: r.pose,
-                    error: r.error,
-                    views: r.views,
-                    relabelled: std::mem::take(&mut fits[t].relabelled),
-                };
+                fits[t] = FrameFit::new(r, std::mem::take(&mut fits[t].relabelled));
             }
         }
         timings.local += t0.elapsed().as_secs_f64();

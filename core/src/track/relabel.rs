@@ -74,12 +74,7 @@ impl Clip<'_> {
         let targets = self.targets(t, &obs, Some(start));
         let swapped = self.swap_pairs(t, shape, rest, &targets, &f.pose);
         timings.local += t0.elapsed().as_secs_f64();
-        swapped.map(|(r, pairs)| FrameFit {
-            pose: r.pose,
-            error: r.error,
-            views: r.views,
-            relabelled: pairs,
-        })
+        swapped.map(|(r, pairs)| FrameFit::new(r, pairs))
     }
 
     /// Local fits from the swaps of limb pairs of `pose` (frame `t`), each kept when its XOR
@@ -94,8 +89,7 @@ impl Clip<'_> {
     ) -> Option<(FitResult, Vec<usize>)> {
         let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
         let area = area as f64;
-        let no_features = vec![Vec::new(); self.views.len()];
-        let xor = |p: &Pose| self.global_score(rest, p, t, &no_features, None);
+        let xor = |p: &Pose| self.xor_score(rest, p, t);
         let screen = FitSettings {
             iterations: SCREEN_ITERATIONS,
             ..self.opts.fit.clone()

@@ -8,7 +8,6 @@
 //! trajectories run backward), with relabelling.
 
 use super::{relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
-use crate::model::{Pose, RestShape};
 use crate::track::mask::Mask;
 use std::time::Instant;
 
@@ -69,9 +68,10 @@ impl Clip<'_> {
             let done: Vec<FrameFit> = (start..=top)
                 .rev()
                 .map(|t| FrameFit {
-                    relabelled: match t < top {
-                        true => fits[t + 1].relabelled.clone(),
-                        false => Vec::new(),
+                    relabelled: if t < top {
+                        fits[t + 1].relabelled.clone()
+                    } else {
+                        Vec::new()
                     },
                     ..fits[t].clone()
                 })
@@ -123,12 +123,6 @@ impl Clip<'_> {
         timings.repair += t0.elapsed().as_secs_f64();
         Ok(fits)
     }
-
-    /// A pose's silhouette XOR at frame t plus its pins' cost, in the global score's units.
-    fn xor_score(&self, rest: &RestShape, pose: &Pose, t: usize) -> f64 {
-        let no_features = vec![Vec::new(); self.views.len()];
-        self.global_score(rest, pose, t, &no_features, None)
-    }
 }
 
 /// The stretches (first and last frame) of frames whose score `xor` exceeds the median share
@@ -152,6 +146,7 @@ fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
 mod tests {
     use super::super::{fit, testing, TrackOptions};
     use super::*;
+    use crate::model::Pose;
 
     /// A walk (1.5 px matte noise) whose first frames were fitted from a start turned 90° away
     /// (as a first fit can be): the repair tracks them again backward from the good frame
@@ -177,12 +172,7 @@ mod tests {
                 }
                 let targets = clip.targets(t, &no_features, None);
                 let r = fit::fit(model, &scene.shape, &start, &targets, &opts.fit, false);
-                FrameFit {
-                    pose: r.pose,
-                    error: r.error,
-                    views: r.views,
-                    relabelled: Vec::new(),
-                }
+                FrameFit::new(r, Vec::new())
             })
             .collect();
         let before: Vec<f64> = (0..n).map(|t| error(t, &fits[t].pose)).collect();
