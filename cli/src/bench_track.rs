@@ -102,13 +102,14 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
             "local": t.local / n,
             "global": t.global / n,
             "repair": t.repair / n,
+            "turns": t.turns / n,
         },
     });
     if b.json {
         println!("{out}");
     } else {
         println!(
-            "{} frames {}×{}: {:.3} s/frame (features {:.3}, keyframes {:.3}, local {:.3}, global {:.3}, repair {:.3})",
+            "{} frames {}×{}: {:.3} s/frame (features {:.3}, keyframes {:.3}, local {:.3}, global {:.3}, repair {:.3}, turns {:.3})",
             frames.len(),
             frames[0].width,
             frames[0].height,
@@ -117,7 +118,8 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
             t.keyframes / n,
             t.local / n,
             t.global / n,
-            t.repair / n
+            t.repair / n,
+            t.turns / n
         );
     }
     Ok(())

@@ -50,6 +50,10 @@ pub struct TrackArgs {
     /// than the clip's usual are tracked again backward from the good frame after them).
     #[arg(long)]
     no_repair: bool,
+    /// Do not test turns for their depth mirror (monocular: the stretches between side views
+    /// are tracked again from their mirror, and it is kept where the features fit it better).
+    #[arg(long)]
+    no_turns: bool,
     /// User pins, a JSON array of `{"frame": N, "view": 0, "vertex": V, "image": [x, y]}`:
     /// model vertex V projects to pixel position (x, y) (origin top-left, pixel centres at
     /// +0.5) at frame N of view 0, 1, … They are fitted with high weight and kept in the
@@ -218,6 +222,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         settle: a.settle,
         relabel: !a.no_relabel,
         repair: !a.no_repair,
+        turns: !a.no_turns,
         pins: a
             .pins
             .as_deref()

@@ -15,6 +15,7 @@ mod repair;
 pub mod retrack;
 pub mod silhouette;
 pub mod smooth;
+mod turns;
 
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose};
@@ -46,6 +47,9 @@ pub struct TrackOptions {
     /// Track the bad stretches of a monocular track again backward, from the good frame after
     /// each (see `repair`).
     pub repair: bool,
+    /// Track the stretches between side views of a monocular track again from their depth
+    /// mirror, and keep the mirror where the features fit it better (see `turns`).
+    pub turns: bool,
     pub solve_shape: bool,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
@@ -63,6 +67,7 @@ impl Default for TrackOptions {
             swap_margin: 0.01,
             relabel: true,
             repair: true,
+            turns: true,
             solve_shape: true,
             pins: Vec::new(),
         }
@@ -150,6 +155,8 @@ pub struct Timings {
     pub global: f64,
     /// Tracking bad stretches again backward (`repair`), its features and fits included.
     pub repair: f64,
+    /// Tracking the stretches between side views again from their mirror (`turns`).
+    pub turns: f64,
 }
 
 /// Progress callback: (stage, done, total) → keep going?
@@ -744,14 +751,7 @@ impl Clip<'_> {
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
         let k = self.frame_count().min(DEPTH_PROBE_FRAMES);
-        let orthographic = matches!(
-            self.views.as_slice(),
-            [View {
-                cam: Camera::ScaledOrthographic { .. },
-                ..
-            }]
-        );
-        if !orthographic || k < 2 || init::facing(pose) >= 0.0 {
+        if !self.mirror_ambiguous() || k < 2 || init::facing(pose) >= 0.0 {
             return Ok(Vec::new());
         }
         let rest = self.model.rest_shape(shape);
@@ -772,8 +772,8 @@ impl Clip<'_> {
         let first = run(0, pose, timings)?;
         let second = run(1, &mirror, timings)?;
         let (a, b) = (
-            self.depth_cost(&rest, &first),
-            self.depth_cost(&rest, &second),
+            self.depth_cost(&rest, &first, 0..k),
+            self.depth_cost(&rest, &second, 0..k),
         );
         Ok(if a < (1.0 - DEPTH_SWITCH_MARGIN) * b {
             first
@@ -782,15 +782,32 @@ impl Clip<'_> {
         })
     }
 
-    /// How well a run of one view's first frames fits its features, for [`Clip::resolve_depth`]:
-    /// their mean robust residual (pixels², as in the global score), plus the pins' squared
-    /// residuals summed over the run and weighted as in the global score, so that pins, where
-    /// there are any, decide.
-    fn depth_cost(&self, rest: &crate::model::RestShape, run: &[FrameFit]) -> f64 {
+    /// One scaled orthographic view, which sees a body and its depth mirror alike.
+    fn mirror_ambiguous(&self) -> bool {
+        matches!(
+            self.views.as_slice(),
+            [View {
+                cam: Camera::ScaledOrthographic { .. },
+                ..
+            }]
+        )
+    }
+
+    /// How well `run` (one view's fits from frame 0) fits its features over `frames`, for
+    /// [`Clip::resolve_depth`] and [`Clip::resolve_turns`]: their mean robust residual (pixels², as in the global score),
+    /// plus the pins' squared residuals summed over the frames and weighted as in the global
+    /// score, so that pins, where there are any, decide.
+    fn depth_cost(
+        &self,
+        rest: &crate::model::RestShape,
+        run: &[FrameFit],
+        frames: std::ops::Range<usize>,
+    ) -> f64 {
         let view = &self.views[0];
         let (mut features, mut count, mut pins) = (0.0, 0, 0.0);
         let mut posed = Vec::new();
-        for (t, f) in run.iter().enumerate() {
+        for t in frames {
+            let f = &run[t];
             self.model.pose_rest(&f.pose, rest, &mut posed);
             if t > 0 {
                 let obs = view.observations(t, &run[t - 1].views[0]);
@@ -1206,6 +1223,9 @@ fn run(
     let mut fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
     if opts.repair && inputs.len() == 1 {
         fits = clip.repair(&shape, fits, progress, &mut timings)?;
+    }
+    if opts.turns {
+        fits = clip.resolve_turns(&shape, fits, progress, &mut timings)?;
     }
     clip.settle(&shape, &mut fits, progress, &mut timings)?;
     let cams = clip.views.iter().map(|v| v.cam.clone()).collect();

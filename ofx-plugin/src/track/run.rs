@@ -32,8 +32,10 @@ fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
         "keyframes" => Some((0.45, 0.2)),
         "frames" => Some((0.65, 0.2)),
         // Monocular clips only: bad stretches tracked again backward.
-        "repairing" => Some((0.85, 0.05)),
-        "settling" => Some((0.9, 0.1)),
+        "repairing" => Some((0.85, 0.04)),
+        // Monocular clips only: the stretches between side views tracked from their mirror.
+        "turning" => Some((0.89, 0.03)),
+        "settling" => Some((0.92, 0.08)),
         _ => None,
     }
 }
@@ -165,6 +167,7 @@ mod tests {
             "keyframes",
             "frames",
             "repairing",
+            "turning",
             "settling",
         ];
         for stage in stages {
