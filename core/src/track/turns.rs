@@ -58,8 +58,8 @@ impl Clip<'_> {
             // The stretch's first two frames fitted from their mirrors, so that the pass goes
             // on with the mirror's turn.
             let mut done = fits[..a].to_vec();
-            for t in a..a + 2 {
-                let mirror = init::depth_mirror(&rest, &fits[t].pose);
+            for (t, fit) in fits.iter().enumerate().skip(a).take(2) {
+                let mirror = init::depth_mirror(&rest, &fit.pose);
                 let prev = t.checked_sub(1).map(|k| &done[k]);
                 let views = prev.map(|p| p.views.as_slice());
                 let mut f = self.fit_frame(t, shape, &mirror, views, &mut scratch);
