@@ -6,7 +6,8 @@
 //! re-established after every accepted step (ICP style).
 
 use super::kinematics::{apply_step, Kinematics};
-use super::mask::{feature_transform, Mask};
+use super::mask::Mask;
+use super::nearest::NearestContour;
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape, POSE_DOFS};
 use crate::render::{self, Visibility};
@@ -231,68 +232,6 @@ impl Points<'_> {
     }
 }
 
-/// The nearest model contour pixel to each matte contour pixel: an exact distance transform
-/// over the bounding box of both contours (every seed lies in it, so it is exact there).
-struct NearestContour {
-    window: render::Window,
-    stride: usize,
-    dist: Vec<f32>,
-    nearest: Vec<u32>,
-}
-
-impl NearestContour {
-    fn new(seeds: &[usize], queries: &[usize], stride: usize) -> NearestContour {
-        let mut window = render::Window {
-            x0: usize::MAX,
-            y0: usize::MAX,
-            x1: 0,
-            y1: 0,
-        };
-        for &i in seeds.iter().chain(queries) {
-            let (x, y) = (i % stride, i / stride);
-            window.x0 = window.x0.min(x);
-            window.y0 = window.y0.min(y);
-            window.x1 = window.x1.max(x + 1);
-            window.y1 = window.y1.max(y + 1);
-        }
-        if seeds.is_empty() || window.x0 >= window.x1 {
-            window = render::Window {
-                x0: 0,
-                y0: 0,
-                x1: 0,
-                y1: 0,
-            };
-        }
-        let (w, h) = (window.width(), window.height());
-        let mut seed = vec![false; w * h];
-        for &i in seeds {
-            seed[(i / stride - window.y0) * w + (i % stride - window.x0)] = true;
-        }
-        let (dist, nearest) = feature_transform(&seed, w, h);
-        NearestContour {
-            window,
-            stride,
-            dist,
-            nearest,
-        }
-    }
-
-    /// The image index of the seed nearest to query pixel `i`, if within `max` pixels.
-    fn get(&self, i: usize, max: f64) -> Option<usize> {
-        let w = &self.window;
-        let (x, y) = (i % self.stride, i / self.stride);
-        if x < w.x0 || x >= w.x1 || y < w.y0 || y >= w.y1 {
-            return None;
-        }
-        let l = (y - w.y0) * w.width() + (x - w.x0);
-        if self.dist[l] as f64 > max || self.nearest[l] == u32::MAX {
-            return None;
-        }
-        let n = self.nearest[l] as usize;
-        Some((n / w.width() + w.y0) * self.stride + n % w.width() + w.x0)
-    }
-}
-
 fn bary_at(vis: &Visibility, i: usize) -> [f64; 3] {
     let [b1, b2] = vis.bary(i).map(|b| b as f64);
     [1.0 - b1 - b2, b1, b2]
@@ -385,7 +324,7 @@ fn add_view(
         ne.sil_n += 1;
     }
     // Matte contour → nearest model contour point: r = π(P) − pixel, both coordinates.
-    let nearest = NearestContour::new(&view.contour, target.contour, w);
+    let nearest = NearestContour::new(&view.contour, w);
     for &i in target.contour.iter().step_by(s.stride) {
         let Some(j) = nearest.get(i, s.max_distance) else {
             continue;

@@ -10,6 +10,7 @@ pub mod init;
 pub mod kinematics;
 pub mod klt;
 pub mod mask;
+mod nearest;
 mod relabel;
 mod repair;
 pub mod retrack;
