@@ -203,8 +203,8 @@ mod tests {
     }
 
     /// A walk facing the camera (54° off), tracked from the depth mirror of its first frame
-    /// (facing away): the first stretch, tested over the whole clip (24 frames; over 14 the
-    /// features preferred the run facing away), comes out facing the true way.
+    /// (facing away): the first stretch, tested over the whole clip (24 frames: over 14 the
+    /// two runs' features fitted within 2 % of each other), comes out facing the true way.
     #[test]
     fn a_walk_tracked_facing_away_turns_round() {
         let model = crate::model::committed();
