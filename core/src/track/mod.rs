@@ -185,33 +185,50 @@ struct Clip<'a> {
     anchor_first: bool,
 }
 
-#[cfg(test)]
-impl<'a> Clip<'a> {
-    /// One view's clip with no pins, for tests.
-    fn monocular(
-        model: &'a BodyModel,
-        cam: &Camera,
-        frames: &'a [Gray],
-        mattes: &'a [Mask],
-        opts: &'a TrackOptions,
-    ) -> Self {
-        let pins = vec![Vec::new(); frames.len()];
-        Clip {
-            model,
-            views: vec![View::new(cam.clone(), frames, mattes, pins)],
-            splits: silhouette::splits(model),
-            opts,
-            anchor_first: false,
-        }
-    }
-}
-
 /// What the tracker's unit tests share.
 #[cfg(test)]
 mod testing {
+    use super::{image::Gray, mask::Mask, silhouette, Clip, TrackOptions, View};
     use crate::camera::Camera;
     use crate::model::{BodyModel, Pose, JOINT_COUNT};
     use crate::synth::{motion::Motion, Scene, SynthOptions};
+
+    /// A synthetic scene's first view as the tracker takes it, with the default options.
+    pub struct Inputs {
+        pub frames: Vec<Gray>,
+        pub mattes: Vec<Mask>,
+        pub opts: TrackOptions,
+        pub cam: Camera,
+    }
+
+    impl Inputs {
+        pub fn new(scene: &Scene) -> Inputs {
+            let (frames, mattes) = scene.tracker_inputs(0);
+            Inputs {
+                frames,
+                mattes,
+                opts: TrackOptions::default(),
+                cam: scene.cameras[0].clone(),
+            }
+        }
+
+        /// The one-view clip of these inputs, with no pins.
+        pub fn clip<'a>(&'a self, model: &'a BodyModel) -> Clip<'a> {
+            let pins = vec![Vec::new(); self.frames.len()];
+            Clip {
+                model,
+                views: vec![View::new(
+                    self.cam.clone(),
+                    &self.frames,
+                    &self.mattes,
+                    pins,
+                )],
+                splits: silhouette::splits(model),
+                opts: &self.opts,
+                anchor_first: false,
+            }
+        }
+    }
 
     /// A synthetic 640×360 walk of `frames` frames with 1.5 px of matte noise.
     pub fn walk(model: &BodyModel, frames: usize) -> Scene<'_> {
@@ -1266,12 +1283,10 @@ mod tests {
             ..Default::default()
         };
         let scene = Scene::new(model, &synth).unwrap();
-        let (frames, mattes) = scene.tracker_inputs(0);
-        let opts = TrackOptions::default();
-        let cam = scene.cameras[0].clone();
-        let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
+        let inputs = testing::Inputs::new(&scene);
+        let (clip, cam) = (inputs.clip(model), &inputs.cam);
         let rest = model.rest_shape(&scene.shape);
-        let height = init::matte_extent(&mattes[0])
+        let height = init::matte_extent(&inputs.mattes[0])
             .map(|(b, _)| b[3] - b[1])
             .unwrap();
         // Mean 2D joint error of a run against the truth, % of the body's height.

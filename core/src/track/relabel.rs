@@ -175,7 +175,7 @@ impl Clip<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{testing, TrackOptions};
+    use super::super::testing;
     use super::*;
 
     /// A walk frame (1.5 px matte noise) fitted locally from its true pose with the legs'
@@ -184,11 +184,9 @@ mod tests {
     fn relabelling_undoes_a_leg_pair_crossed_over() {
         let model = crate::model::committed();
         let scene = testing::walk(model, 16);
-        let (frames, mattes) = scene.tracker_inputs(0);
-        let n = frames.len();
-        let opts = TrackOptions::default();
-        let cam = scene.cameras[0].clone();
-        let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
+        let inputs = testing::Inputs::new(&scene);
+        let (clip, cam, opts) = (inputs.clip(model), &inputs.cam, &inputs.opts);
+        let n = inputs.frames.len();
         // The frame with the legs furthest apart.
         let [l, r] = ["l_hip.x", "r_hip.x"].map(|d| Pose::dof(d).unwrap());
         let apart = |t: usize| (scene.pose(t).0[l] - scene.pose(t).0[r]).abs();
@@ -196,7 +194,7 @@ mod tests {
             .max_by(|&a, &b| apart(a).total_cmp(&apart(b)))
             .unwrap();
         let truth = scene.pose(t);
-        let error = |p: &Pose| testing::joint_error(model, &cam, &scene.shape, p, &truth);
+        let error = |p: &Pose| testing::joint_error(model, cam, &scene.shape, p, &truth);
         let legs = 2;
         let crossed = global::swapped(&truth, legs).unwrap();
         let no_features = vec![Vec::new()];

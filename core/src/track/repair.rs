@@ -144,7 +144,7 @@ fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{fit, testing, TrackOptions};
+    use super::super::{fit, testing};
     use super::*;
     use crate::model::Pose;
 
@@ -155,13 +155,11 @@ mod tests {
     fn repair_refits_a_bad_start_from_the_frames_after_it() {
         let model = crate::model::committed();
         let scene = testing::walk(model, 14);
-        let (frames, mattes) = scene.tracker_inputs(0);
-        let n = frames.len();
-        let opts = TrackOptions::default();
-        let cam = scene.cameras[0].clone();
-        let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
+        let inputs = testing::Inputs::new(&scene);
+        let (clip, cam, opts) = (inputs.clip(model), &inputs.cam, &inputs.opts);
+        let n = inputs.frames.len();
         let error =
-            |t: usize, p: &Pose| testing::joint_error(model, &cam, &scene.shape, p, &scene.pose(t));
+            |t: usize, p: &Pose| testing::joint_error(model, cam, &scene.shape, p, &scene.pose(t));
         let bad = 5;
         let no_features = vec![Vec::new()];
         let fits: Vec<FrameFit> = (0..n)

@@ -134,7 +134,7 @@ fn side_views(facing: &[f64]) -> Vec<usize> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{fit, testing, TrackOptions};
+    use super::super::{fit, testing};
     use super::*;
     use crate::model::Pose;
     use crate::synth::{motion::Motion, Scene, SynthOptions};
@@ -145,14 +145,12 @@ mod tests {
     /// the first of them but one were left as they were.
     fn resolved(scene: &Scene, mirrored: impl Fn(&Pose) -> bool) -> (Vec<usize>, f64, f64, bool) {
         let model = crate::model::committed();
-        let (frames, mattes) = scene.tracker_inputs(0);
-        let n = frames.len();
-        let opts = TrackOptions::default();
-        let cam = scene.cameras[0].clone();
-        let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
+        let inputs = testing::Inputs::new(scene);
+        let (clip, cam, opts) = (inputs.clip(model), &inputs.cam, &inputs.opts);
+        let n = inputs.frames.len();
         let rest = model.rest_shape(&scene.shape);
         let error =
-            |t: usize, p: &Pose| testing::joint_error(model, &cam, &scene.shape, p, &scene.pose(t));
+            |t: usize, p: &Pose| testing::joint_error(model, cam, &scene.shape, p, &scene.pose(t));
         let marked: Vec<usize> = (0..n).filter(|&t| mirrored(&scene.pose(t))).collect();
         let no_features = vec![Vec::new()];
         let fits: Vec<FrameFit> = (0..n)
@@ -209,18 +207,16 @@ mod tests {
     fn a_walk_tracked_facing_away_turns_round() {
         let model = crate::model::committed();
         let scene = testing::walk(model, 24);
-        let (frames, mattes) = scene.tracker_inputs(0);
-        let n = frames.len();
-        let opts = TrackOptions::default();
-        let cam = scene.cameras[0].clone();
-        let clip = Clip::monocular(model, &cam, &frames, &mattes, &opts);
+        let inputs = testing::Inputs::new(&scene);
+        let (clip, cam) = (inputs.clip(model), &inputs.cam);
+        let n = inputs.frames.len();
         let rest = model.rest_shape(&scene.shape);
         let mirror = init::depth_mirror(&rest, &scene.pose(0));
         let go = |_: &str, _: usize, _: usize| true;
         let mut timings = Timings::default();
         let error = |f: &[FrameFit]| {
             let e = |t: usize| {
-                testing::joint_error(model, &cam, &scene.shape, &f[t].pose, &scene.pose(t))
+                testing::joint_error(model, cam, &scene.shape, &f[t].pose, &scene.pose(t))
             };
             (0..n).map(e).sum::<f64>() / n as f64
         };
