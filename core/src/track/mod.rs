@@ -756,11 +756,12 @@ impl Clip<'_> {
 
     /// One scaled orthographic view whose first-frame pose faces away from the camera: the
     /// first frames tracked from that pose and from its depth mirror (the same silhouette,
-    /// facing the camera), and the mirror's run kept unless the first run's [`Clip::depth_cost`]
-    /// is lower by [`DEPTH_SWITCH_MARGIN`]. The silhouettes cannot tell the two apart; the features can,
-    /// where the body hides part of itself (a leg crossing in front of the other) or turns (its
-    /// front and back surfaces move apart in the image). Otherwise no frames are returned: on
-    /// real footage the features turned a player who faces the camera away.
+    /// facing the camera), and the mirror's run kept unless the first run's
+    /// [`Clip::depth_cost`] is [`clearly_lower`]. The silhouettes cannot tell the two apart;
+    /// the features can, where the body hides part of itself (a leg crossing in front of the
+    /// other) or turns (its front and back surfaces move apart in the image). Otherwise no
+    /// frames are returned: on real footage the features turned a player who faces the camera
+    /// away.
     fn resolve_depth(
         &self,
         shape: &[f64],
@@ -793,11 +794,7 @@ impl Clip<'_> {
             self.depth_cost(&rest, &first, 0..k),
             self.depth_cost(&rest, &second, 0..k),
         );
-        Ok(if a < (1.0 - DEPTH_SWITCH_MARGIN) * b {
-            first
-        } else {
-            second
-        })
+        Ok(if clearly_lower(a, b) { first } else { second })
     }
 
     /// One scaled orthographic view, which sees a body and its depth mirror alike.
@@ -812,9 +809,9 @@ impl Clip<'_> {
     }
 
     /// How well `run` (one view's fits from frame 0) fits its features over `frames`, for
-    /// [`Clip::resolve_depth`] and [`Clip::resolve_turns`]: their mean robust residual (pixels², as in the global score),
-    /// plus the pins' squared residuals summed over the frames and weighted as in the global
-    /// score, so that pins, where there are any, decide.
+    /// [`Clip::resolve_depth`] and [`Clip::resolve_turns`]: their mean robust residual
+    /// (pixels², as in the global score), plus the pins' squared residuals summed over the
+    /// frames and weighted as in the global score, so that pins, where there are any, decide.
     fn depth_cost(
         &self,
         rest: &crate::model::RestShape,
@@ -1055,6 +1052,12 @@ const SETTLE_ITERATIONS: usize = 4;
 /// by 2.7 %), and ties go to facing the camera, as at the first frame.
 const DEPTH_PROBE_FRAMES: usize = 12;
 const DEPTH_SWITCH_MARGIN: f64 = 0.05;
+
+/// Whether a run's [`Clip::depth_cost`] `a` beats its depth mirror's `b` by
+/// [`DEPTH_SWITCH_MARGIN`]: the facing probe's and the turns test's rule.
+fn clearly_lower(a: f64, b: f64) -> bool {
+    a < (1.0 - DEPTH_SWITCH_MARGIN) * b
+}
 
 /// Keyframes spread evenly over the clip.
 pub fn keyframes(n: usize, count: usize) -> Vec<usize> {

@@ -68,15 +68,16 @@ impl NearestContour {
         }
         let q = [(i % self.stride) as i64, (i / self.stride) as i64];
         let home = [0, 1].map(|a| (q[a] - self.origin[a]).div_euclid(BUCKET));
+        // The ring that takes in the farthest bucket.
         let reach = (0..2)
             .map(|a| home[a].max(self.size[a] - 1 - home[a]))
-            .max()
-            .unwrap_or(0);
-        let mut best: Option<(i64, [i64; 2])> = None;
-        for r in 0..=reach.max(0) {
+            .fold(0, i64::max);
+        // (squared distance, x, y): nearest, then leftmost, then upper.
+        let mut best: Option<(i64, i64, i64)> = None;
+        for r in 0..=reach {
             // A pixel in ring r (buckets r apart in x or y) is at least (r − 1)·BUCKET + 1 away.
             let bound = if r == 0 { 0 } else { (r - 1) * BUCKET + 1 };
-            if bound as f64 > max || best.is_some_and(|(d, _)| d < bound * bound) {
+            if bound as f64 > max || best.is_some_and(|(d, ..)| d < bound * bound) {
                 break;
             }
             for b in ring(home, r) {
@@ -85,23 +86,22 @@ impl NearestContour {
                 }
                 let k = (b[1] * self.size[0] + b[0]) as usize;
                 for p in &self.pixels[self.start[k] as usize..self.start[k + 1] as usize] {
-                    let d = (p[0] - q[0]).pow(2) + (p[1] - q[1]).pow(2);
-                    // Nearest, then leftmost, then upper.
-                    let key = (d, p[0], p[1]);
-                    if best.is_none_or(|(e, b)| key < (e, b[0], b[1])) {
-                        best = Some((d, *p));
+                    let key = ((p[0] - q[0]).pow(2) + (p[1] - q[1]).pow(2), p[0], p[1]);
+                    if best.is_none_or(|b| key < b) {
+                        best = Some(key);
                     }
                 }
             }
         }
-        let (d, p) = best?;
-        ((d as f64).sqrt() <= max).then(|| p[1] as usize * self.stride + p[0] as usize)
+        let (d, x, y) = best?;
+        ((d as f64).sqrt() <= max).then(|| y as usize * self.stride + x as usize)
     }
 }
 
 /// The buckets r apart (Chebyshev) from bucket `c`.
 fn ring(c: [i64; 2], r: i64) -> impl Iterator<Item = [i64; 2]> {
-    let rows = [-r, r].into_iter().filter(move |&dy| r > 0 || dy == 0);
+    // Ring 0 is the bucket itself: its top row is its bottom one.
+    let rows = [-r, r].into_iter().take(if r == 0 { 1 } else { 2 });
     let top_bottom = rows.flat_map(move |dy| (-r..=r).map(move |dx| [c[0] + dx, c[1] + dy]));
     let sides = (r > 0)
         .then(|| (-r + 1..r).flat_map(move |dy| [[c[0] - r, c[1] + dy], [c[0] + r, c[1] + dy]]))

@@ -9,16 +9,13 @@
 //! hides another. The first stretch is tested the same way where it faces away: the facing
 //! probe (`Clip::resolve_depth`) chose it on the first frames only.
 
-use super::{init, relabel, Clip, FrameFit, Progress, Timings, TrackerError, DEPTH_SWITCH_MARGIN};
+use super::{clearly_lower, init, relabel, Clip, FrameFit, Progress, Timings, TrackerError};
 use std::time::Instant;
 
 /// A fit whose facing (`init::facing`) is within this of 0 sees the body from the side.
 const SIDE: f64 = 0.26;
 /// Stretches between side views shorter than this are left as they are.
 const MIN_FRAMES: usize = 6;
-/// How much lower (share) the feature cost of a stretch's mirror must be for it to be taken
-/// (the facing probe's).
-const MARGIN: f64 = DEPTH_SWITCH_MARGIN;
 
 impl Clip<'_> {
     /// Track `fits` with each stretch between side views tracked again from its mirror where
@@ -90,8 +87,8 @@ impl Clip<'_> {
             // facing probe (`Clip::resolve_depth`, which saw only its first frames); a later
             // one is mirrored only if the mirror does.
             let mirrored = match a {
-                0 => kept >= (1.0 - MARGIN) * other,
-                _ => other < (1.0 - MARGIN) * kept,
+                0 => !clearly_lower(kept, other),
+                _ => clearly_lower(other, kept),
             };
             if mirrored {
                 fits[a..=b].clone_from_slice(&run[a..=b]);
