@@ -63,7 +63,7 @@ impl Default for TrackOptions {
             keyframes: 20,
             fit: FitSettings::default(),
             particles: 40,
-            settle: 10.0,
+            settle: 1.0,
             chain_threshold: 2.0,
             swap_margin: 0.01,
             relabel: true,
