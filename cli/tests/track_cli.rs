@@ -92,16 +92,18 @@ fn frame_error(ev: &serde_json::Value, f: i64) -> f64 {
         .unwrap()
 }
 
-/// Re-track the clip in `d` with seven pins at frame 5 (`joint::PIN_SET`: the vertices nearest
-/// the head, elbows, knees and ankles, where the truth projects them): that frame's joint error must drop well
-/// below the unpinned fit's (`ev`), the pins must be kept in the track file, and a bad pin is
-/// named.
+/// Re-track the clip in `d` with seven pins (`joint::PIN_SET`: the vertices nearest the head,
+/// elbows, knees and ankles, where the truth projects them) at the frame after the first that
+/// the unpinned fit (`ev`) has worst: that frame's joint error must drop well below the
+/// unpinned fit's, the pins must be kept in the track file, and a bad pin is named.
 fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
     use bodyreshape_core::model::{skeleton::joint, BodyModel};
     use bodyreshape_core::trackfile::Track;
     let model = BodyModel::from_bytes(include_bytes!("../../resources/body-model.brm")).unwrap();
     let truth = Track::read(format!("{d}/truth.track").as_ref(), None).unwrap();
-    let frame = 5;
+    let frame = (2..=8)
+        .max_by(|&a, &b| frame_error(ev, a).total_cmp(&frame_error(ev, b)))
+        .unwrap();
     let pins =
         bodyreshape_core::eval::pins_from_truth(&model, &truth, frame, 0, &joint::PIN_SET).unwrap();
     let pin_file = format!("{d}/pins.json");
@@ -128,7 +130,7 @@ fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
             "--retrack",
             &fit,
             "--from",
-            "5",
+            &frame.to_string(),
             "--pins",
             &pin_file,
             "-o",
@@ -145,7 +147,8 @@ fn pins_pull_the_pinned_frame_to_the_truth(d: &str, ev: &serde_json::Value) {
         Track::read(fit.as_ref(), None).unwrap(),
         Track::read(re.as_ref(), None).unwrap(),
     );
-    assert_eq!(old.frames[..4], new.frames[..4]);
+    let before_pins = frame as usize - 1;
+    assert_eq!(old.frames[..before_pins], new.frames[..before_pins]);
     assert_eq!(new.pins.len(), 7);
     let out = track_clip(
         d,
