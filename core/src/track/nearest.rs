@@ -31,9 +31,10 @@ impl NearestContour {
                 hi[a] = hi[a].max(p[a]);
             }
         }
-        let size = match contour.is_empty() {
-            true => [0, 0],
-            false => [0, 1].map(|a| (hi[a] - lo[a]) / BUCKET + 1),
+        let size = if contour.is_empty() {
+            [0, 0]
+        } else {
+            [0, 1].map(|a| (hi[a] - lo[a]) / BUCKET + 1)
         };
         let bucket =
             |p: [i64; 2]| ((p[1] - lo[1]) / BUCKET * size[0] + (p[0] - lo[0]) / BUCKET) as usize;
