@@ -42,6 +42,11 @@ pub struct TrackArgs {
     /// second-difference prior (in units of the frame-to-frame prior; 0 = off).
     #[arg(long, default_value_t = TrackOptions::default().settle)]
     settle: f64,
+    /// Rounds of shape refinement after settling: the shape solved again on the keyframes
+    /// from the settled track, which is then settled again (0 = off; each round costs about
+    /// a settling pass).
+    #[arg(long, default_value_t = TrackOptions::default().shape_refinements)]
+    shape_refinements: usize,
     /// Do not relabel limb pairs crossed over (monocular: each frame's limb pairs are refitted
     /// from their swap, and a clearly better swap confirmed over the next frames is kept).
     #[arg(long)]
@@ -220,6 +225,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
     let opts = TrackOptions {
         keyframes: a.keyframes,
         settle: a.settle,
+        shape_refinements: a.shape_refinements,
         relabel: !a.no_relabel,
         repair: !a.no_repair,
         turns: !a.no_turns,
