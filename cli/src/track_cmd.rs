@@ -42,9 +42,8 @@ pub struct TrackArgs {
     /// second-difference prior (in units of the frame-to-frame prior; 0 = off).
     #[arg(long, default_value_t = TrackOptions::default().settle)]
     settle: f64,
-    /// Rounds of shape refinement after settling: the shape solved again on the keyframes
-    /// from the settled track, which is then settled again (0 = off; each round costs about
-    /// a settling pass).
+    /// Rounds of shape refinement after settling (monocular): the shape solved again on the
+    /// keyframes from the settled track, which is then settled again (0 = off).
     #[arg(long, default_value_t = TrackOptions::default().shape_refinements)]
     shape_refinements: usize,
     /// Do not relabel limb pairs crossed over (monocular: each frame's limb pairs are refitted

@@ -54,9 +54,10 @@ pub struct TrackOptions {
     pub solve_shape: bool,
     /// Rounds of shape refinement after settling: the shape solved again on the keyframes
     /// from the settled poses, and the track settled again with it. The keyframe solve is a
-    /// block coordinate descent on poses and shape, which converges slowly; its first round
-    /// starts from a track of the mean body (0: the shape of that round is kept). Needs
-    /// settling ([`TrackOptions::settle`] > 0).
+    /// block coordinate descent on poses and shape, which converges slowly with a scaled
+    /// orthographic view; its first round starts from a track of the mean body (0: the
+    /// shape of that round is kept). Needs settling ([`TrackOptions::settle`] > 0); not done
+    /// where every view is calibrated, whose solve runs to convergence.
     pub shape_refinements: usize,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
@@ -881,10 +882,7 @@ impl Clip<'_> {
         // from the matte, so the size is not observed; there the shape takes three plain steps
         // (eliminating the pose there let depth-ambiguous poses drive the shape: walk joint
         // error 2.2 → 5.1 %).
-        let metric = self
-            .views
-            .iter()
-            .all(|v| matches!(v.cam, Camera::Perspective { .. }));
+        let metric = self.metric();
         let rounds = if metric { SHAPE_ROUNDS } else { 3 };
         for round in 0..rounds {
             if !progress("keyframes", round, rounds) {
@@ -933,6 +931,13 @@ impl Clip<'_> {
         Ok(shape)
     }
 
+    /// Every view calibrated (perspective): the body is measured in metres.
+    fn metric(&self) -> bool {
+        self.views
+            .iter()
+            .all(|v| matches!(v.cam, Camera::Perspective { .. }))
+    }
+
     /// [`TrackOptions::shape_refinements`] rounds of the keyframe shape solve from the settled
     /// track `fits` of shape `shape`, each followed by settling the track with the new shape.
     /// On 21 synthetic monocular clips (seeds 8–14) four rounds took the mean joint error
@@ -944,8 +949,10 @@ impl Clip<'_> {
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<f64>, TrackerError> {
-        // Without settling the frames would keep poses fitted to the old shape.
-        if !self.opts.solve_shape || self.opts.settle <= 0.0 {
+        // Without settling the frames would keep poses fitted to the old shape. Calibrated
+        // views solve the shape to convergence already; refined, a 4-view jog's 3D joint
+        // error went 2.0 → 2.6 cm.
+        if !self.opts.solve_shape || self.opts.settle <= 0.0 || self.metric() {
             return Ok(shape);
         }
         let keys = keyframes(fits.len(), self.opts.keyframes);
