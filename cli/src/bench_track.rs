@@ -40,6 +40,9 @@ pub struct TrackBench {
     /// Do not repair bad stretches (as `track --no-repair`), to time the repair side by side.
     #[arg(long)]
     pub no_repair: bool,
+    /// Rounds of shape refinement (as `track --shape-refinements`), to time it side by side.
+    #[arg(long, default_value_t = TrackOptions::default().shape_refinements)]
+    pub shape_refinements: usize,
 }
 
 fn synthetic(b: &TrackBench) -> Result<(Vec<Gray>, Vec<Mask>), String> {
@@ -79,6 +82,7 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
         25.0,
         &TrackOptions {
             repair: !b.no_repair,
+            shape_refinements: b.shape_refinements,
             ..Default::default()
         },
         &|_, _, _| true,

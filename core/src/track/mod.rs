@@ -864,19 +864,24 @@ impl Clip<'_> {
     }
 
     /// Shape and pose together on keyframes from shape `start` (block coordinate descent:
-    /// poses, then a Gauss-Newton step on the shape over all keyframes and views, with the
-    /// Mahalanobis prior).
+    /// poses, each refitted in at most `iterations` Levenberg-Marquardt iterations, then a
+    /// Gauss-Newton step on the shape over all keyframes and views, with the Mahalanobis
+    /// prior).
     fn solve_shape(
         &self,
         poses: &mut [Pose],
         keys: &[usize],
         start: &[f64],
+        iterations: usize,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<f64>, TrackerError> {
         let m = self.model.shape_count();
         let mut shape = start.to_vec();
-        let s = &self.opts.fit;
+        let s = &FitSettings {
+            iterations,
+            ..self.opts.fit.clone()
+        };
         // Calibrated views measure the body in metres: the pose is eliminated from each shape
         // step and the rounds run to convergence. A scaled orthographic camera's scale comes
         // from the matte, so the size is not observed; there the shape takes three plain steps
@@ -940,6 +945,8 @@ impl Clip<'_> {
 
     /// [`TrackOptions::shape_refinements`] rounds of the keyframe shape solve from the settled
     /// track `fits` of shape `shape`, each followed by settling the track with the new shape.
+    /// The keyframes start from settled poses, so each is refitted in as few iterations as
+    /// settling takes (with 12 the accuracy was the same).
     /// On 21 synthetic monocular clips (seeds 8–14) four rounds took the mean joint error
     /// from 1.54 to 1.32 % of the height, lower in every clip.
     fn refine_shape(
@@ -958,7 +965,14 @@ impl Clip<'_> {
         let keys = keyframes(fits.len(), self.opts.keyframes);
         for _ in 0..self.opts.shape_refinements {
             let mut poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-            shape = self.solve_shape(&mut poses, &keys, &shape, progress, timings)?;
+            shape = self.solve_shape(
+                &mut poses,
+                &keys,
+                &shape,
+                SETTLE_ITERATIONS,
+                progress,
+                timings,
+            )?;
             self.settle(&shape, fits, progress, timings)?;
         }
         Ok(shape)
@@ -1277,7 +1291,8 @@ fn run(
     let shape = if opts.solve_shape {
         let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
         let keys = keyframes(n, opts.keyframes);
-        clip.solve_shape(&mut poses, &keys, &mean, progress, &mut timings)?
+        let iterations = opts.fit.iterations;
+        clip.solve_shape(&mut poses, &keys, &mean, iterations, progress, &mut timings)?
     } else {
         mean
     };
