@@ -948,7 +948,7 @@ impl Clip<'_> {
     /// The keyframes start from settled poses, so each is refitted in as few iterations as
     /// settling takes (with 12 the accuracy was the same).
     /// On 21 synthetic monocular clips (seeds 8–14) four rounds took the mean joint error
-    /// from 1.54 to 1.32 % of the height, lower in every clip.
+    /// from 1.54 to 1.31 % of the height, lower in 20 clips and level in one.
     fn refine_shape(
         &self,
         mut shape: Vec<f64>,
