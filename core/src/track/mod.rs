@@ -56,8 +56,8 @@ pub struct TrackOptions {
     /// from the settled poses, and the track settled again with it. The keyframe solve is a
     /// block coordinate descent on poses and shape, which converges slowly with a scaled
     /// orthographic view; its first round starts from a track of the mean body (0: the
-    /// shape of that round is kept). Needs settling ([`TrackOptions::settle`] > 0); not done
-    /// where every view is calibrated, whose solve runs to convergence.
+    /// shape of that round is kept). Needs settling ([`TrackOptions::settle`] > 0, 3 frames
+    /// or more); not done where every view is calibrated, whose solve runs to convergence.
     pub shape_refinements: usize,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
@@ -669,7 +669,7 @@ impl Clip<'_> {
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
         let n = fits.len();
-        if n < 3 || self.opts.settle <= 0.0 {
+        if !self.settles(n) {
             return Ok(());
         }
         let s = FitSettings {
@@ -702,6 +702,12 @@ impl Clip<'_> {
         timings.local += t0.elapsed().as_secs_f64();
         progress("settling", SETTLE_SWEEPS * n, SETTLE_SWEEPS * n);
         Ok(())
+    }
+
+    /// Whether [`Clip::settle`] refits a track of `n` frames: settling is on, and there are
+    /// neighbours to anchor every frame at.
+    fn settles(&self, n: usize) -> bool {
+        n >= 3 && self.opts.settle > 0.0
     }
 
     /// [`Clip::pass`] continued from fits `out` of its first frames, up to frame `end`; with
@@ -959,7 +965,7 @@ impl Clip<'_> {
         // Without settling the frames would keep poses fitted to the old shape. Calibrated
         // views solve the shape to convergence already; refined, a 4-view jog's 3D joint
         // error went 2.0 → 2.6 cm.
-        if !self.opts.solve_shape || self.opts.settle <= 0.0 || self.metric() {
+        if !self.opts.solve_shape || !self.settles(fits.len()) || self.metric() {
             return Ok(shape);
         }
         let keys = keyframes(fits.len(), self.opts.keyframes);
