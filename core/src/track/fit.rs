@@ -12,7 +12,6 @@ use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape, POSE_DOFS};
 use crate::render::{self, Visibility};
 use nalgebra::{DMatrix, DVector, Vector3};
-use std::collections::HashMap;
 
 /// A surface point (barycentric in a triangle) that should project to `target`.
 #[derive(Clone, Copy, Debug)]
@@ -161,15 +160,21 @@ impl Normal {
         self.sil_n += o.sil_n;
     }
 
+    /// Adds residual r with Jacobian row j: g += j r and the lower triangle of H += j jᵀ
+    /// (stored column by column, so each column's part is one contiguous run; mirrored once
+    /// the sums are complete).
     fn add(&mut self, r: f64, j: &[f64]) {
         self.cost += r * r;
-        for a in 0..j.len() {
-            if j[a] == 0.0 {
+        let n = j.len();
+        let h = self.h.as_mut_slice();
+        for a in 0..n {
+            let ja = j[a];
+            if ja == 0.0 {
                 continue;
             }
-            self.g[a] += j[a] * r;
-            for b in a..j.len() {
-                self.h[(a, b)] += j[a] * j[b];
+            self.g[a] += ja * r;
+            for (hb, jb) in h[a * n + a..(a + 1) * n].iter_mut().zip(&j[a..]) {
+                *hb += ja * jb;
             }
         }
     }
@@ -186,49 +191,74 @@ impl Normal {
     }
 }
 
-/// Posed surface points with their Jacobians (pose columns, then shape columns).
+/// Posed surface points with their Jacobians (pose columns, then shape columns), each
+/// vertex's computed once per linearisation.
 struct Points<'a> {
     model: &'a BodyModel,
     rest: &'a RestShape,
     kin: Kinematics,
     with_shape: bool,
-    cache: HashMap<u32, (Vector3<f64>, Vec<[f64; 3]>)>,
+    /// Per vertex: where its point is in `points` ([`u32::MAX`]: not computed yet).
+    slot: Vec<u32>,
+    points: Vec<Vector3<f64>>,
+    /// The Jacobian columns of the computed vertices, `columns` per vertex, in slot order.
+    cols: Vec<[f64; 3]>,
+    columns: usize,
 }
 
-impl Points<'_> {
-    fn vertex(&mut self, v: u32) -> &(Vector3<f64>, Vec<[f64; 3]>) {
-        let (model, rest, kin, with_shape) = (self.model, self.rest, &self.kin, self.with_shape);
-        self.cache.entry(v).or_insert_with(|| {
-            let mut jac = [[0.0; 3]; POSE_DOFS];
-            let mut sj = Vec::new();
-            let p = kin.vertex(
-                model,
-                rest,
-                v as usize,
-                &mut jac,
-                with_shape.then_some(&mut sj),
-            );
-            let mut cols = jac.to_vec();
-            cols.extend(sj);
-            (p, cols)
-        })
+impl<'a> Points<'a> {
+    fn new(model: &'a BodyModel, rest: &'a RestShape, kin: Kinematics, with_shape: bool) -> Self {
+        let columns = POSE_DOFS + if with_shape { model.shape_count() } else { 0 };
+        Points {
+            model,
+            rest,
+            kin,
+            with_shape,
+            slot: vec![u32::MAX; model.vertex_count],
+            points: Vec::new(),
+            cols: Vec::new(),
+            columns,
+        }
     }
 
-    fn surface(&mut self, tri: u32, bary: [f64; 3]) -> (Vector3<f64>, Vec<[f64; 3]>) {
+    /// Vertex v's slot, computing its point and columns the first time.
+    fn vertex(&mut self, v: u32) -> usize {
+        let s = self.slot[v as usize];
+        if s != u32::MAX {
+            return s as usize;
+        }
+        let mut jac = [[0.0; 3]; POSE_DOFS];
+        let mut sj = Vec::new();
+        let p = self.kin.vertex(
+            self.model,
+            self.rest,
+            v as usize,
+            &mut jac,
+            self.with_shape.then_some(&mut sj),
+        );
+        let s = self.points.len();
+        self.slot[v as usize] = s as u32;
+        self.points.push(p);
+        self.cols.extend_from_slice(&jac);
+        self.cols.extend(sj);
+        s
+    }
+
+    /// The surface point at barycentric `bary` in triangle `tri`, its columns into `cols`.
+    fn surface(&mut self, tri: u32, bary: [f64; 3], cols: &mut Vec<[f64; 3]>) -> Vector3<f64> {
         let t = self.model.triangles[tri as usize];
         let mut p = Vector3::zeros();
-        let mut cols: Vec<[f64; 3]> = Vec::new();
+        cols.clear();
+        cols.resize(self.columns, [0.0; 3]);
         for k in 0..3 {
-            let (pk, ck) = self.vertex(t[k]).clone();
-            p += bary[k] * pk;
-            if cols.is_empty() {
-                cols = vec![[0.0; 3]; ck.len()];
-            }
-            for (c, d) in cols.iter_mut().zip(&ck) {
+            let s = self.vertex(t[k]);
+            p += bary[k] * self.points[s];
+            let ck = &self.cols[s * self.columns..(s + 1) * self.columns];
+            for (c, d) in cols.iter_mut().zip(ck) {
                 (0..3).for_each(|i| c[i] += bary[k] * d[i]);
             }
         }
-        (p, cols)
+        p
     }
 }
 
@@ -254,13 +284,8 @@ fn linearise(
     // The views in parallel, each into its own sums, added up in view order.
     let view_terms = |target: &FrameTarget| {
         let mut ne = Normal::new(np);
-        let mut pts = Points {
-            model,
-            rest,
-            kin: Kinematics::new(model, rest, pose, with_shape),
-            with_shape,
-            cache: HashMap::new(),
-        };
+        let kin = Kinematics::new(model, rest, pose, with_shape);
+        let mut pts = Points::new(model, rest, kin, with_shape);
         let view = add_view(&mut ne, &mut pts, pose, target, s);
         (ne, view)
     };
@@ -280,10 +305,10 @@ fn linearise(
         views.push(v);
     }
     add_priors(&mut ne, pose, shape, targets, s, with_shape);
-    // Mirror the upper triangle.
+    // Mirror the lower triangle.
     for a in 0..np {
         for b in 0..a {
-            ne.h[(a, b)] = ne.h[(b, a)];
+            ne.h[(b, a)] = ne.h[(a, b)];
         }
     }
     (ne, views)
@@ -302,6 +327,7 @@ fn add_view(
     let np = ne.g.len();
     let w = target.matte.width;
     let mut row = vec![0.0; np];
+    let mut cols = Vec::new();
     let project_row =
         |row: &mut Vec<f64>, p: Vector3<f64>, cols: &[[f64; 3]], grad: [f64; 2], weight: f64| {
             let jp = projection_jacobian(cam, p);
@@ -312,7 +338,7 @@ fn add_view(
         };
     // Model contour → matte edge: r = SDF_matte(π(P)).
     for &i in view.contour.iter().step_by(s.stride) {
-        let (p, cols) = pts.surface(view.vis.triangle(i), bary_at(&view.vis, i));
+        let p = pts.surface(view.vis.triangle(i), bary_at(&view.vis, i), &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let (d, grad) = target.matte.sdf_at(uv[0], uv[1]);
         if d.abs() > s.max_distance {
@@ -329,7 +355,7 @@ fn add_view(
         let Some(j) = nearest.get(i, s.max_distance) else {
             continue;
         };
-        let (p, cols) = pts.surface(view.vis.triangle(j), bary_at(&view.vis, j));
+        let p = pts.surface(view.vis.triangle(j), bary_at(&view.vis, j), &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
         for axis in 0..2 {
@@ -343,7 +369,7 @@ fn add_view(
     }
     // Features: the surface point under a feature at t−1 follows it (Cauchy-weighted).
     for f in target.features {
-        let (p, cols) = pts.surface(f.triangle, f.bary);
+        let p = pts.surface(f.triangle, f.bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let r = [uv[0] - f.target[0], uv[1] - f.target[1]];
         let n = (r[0] * r[0] + r[1] * r[1]).sqrt();
@@ -355,7 +381,7 @@ fn add_view(
     }
     // Pins: r = π(P) − target, at full weight.
     for f in target.pins {
-        let (p, cols) = pts.surface(f.triangle, f.bary);
+        let p = pts.surface(f.triangle, f.bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         for (grad, axis) in [([1.0, 0.0], 0), ([0.0, 1.0], 1)] {
             project_row(&mut row, p, &cols, grad, s.w_pin);
