@@ -656,11 +656,14 @@ impl Clip<'_> {
     }
 
     /// The whole track refitted against the images with smoothness inside the fit, which a
-    /// filter after it cannot give (issue 6): [`SETTLE_SWEEPS`] Gauss-Seidel sweeps over the
-    /// frames, each frame refitted locally from its pose with its smoothness prior anchored
-    /// at the midpoint of its neighbours' poses, so that the prior penalises the track's
-    /// second difference, at [`TrackOptions::settle`] times the frame-to-frame weight. An end
-    /// frame is anchored at the linear extrapolation from its two inner neighbours.
+    /// filter after it cannot give (issue 6): [`SETTLE_SWEEPS`] red-black Gauss-Seidel sweeps
+    /// over the frames, each frame refitted locally from its pose with its smoothness prior
+    /// anchored at the midpoint of its neighbours' poses, so that the prior penalises the
+    /// track's second difference, at [`TrackOptions::settle`] times the frame-to-frame weight.
+    /// An end frame is anchored at the linear extrapolation from its two inner neighbours.
+    /// A sweep refits the even frames, then the odd ones: a frame's anchor and features come
+    /// from its neighbours, of the other parity, so the frames of one parity are refitted in
+    /// parallel (an end frame reads its next-but-one neighbour as it was before the half sweep).
     fn settle(
         &self,
         shape: &[f64],
@@ -668,6 +671,7 @@ impl Clip<'_> {
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
+        use rayon::prelude::*;
         let n = fits.len();
         if !self.settles(n) {
             return Ok(());
@@ -679,29 +683,54 @@ impl Clip<'_> {
             ..self.opts.fit.clone()
         };
         let t0 = Instant::now();
-        for sweep in 0..SETTLE_SWEEPS {
-            for t in 0..n {
-                if !progress("settling", sweep * n + t, SETTLE_SWEEPS * n) {
-                    return Err(TrackerError::Aborted);
+        // Frames refitted between progress reports (and abort checks).
+        let batch = 8 * rayon::current_num_threads();
+        let mut done = 0;
+        for _ in 0..SETTLE_SWEEPS {
+            for parity in 0..2 {
+                let frames: Vec<usize> = (parity..n).step_by(2).collect();
+                for run in frames.chunks(batch) {
+                    if !progress("settling", done, SETTLE_SWEEPS * n) {
+                        return Err(TrackerError::Aborted);
+                    }
+                    let fits_now: &[FrameFit] = fits;
+                    let refitted: Vec<fit::FitResult> = run
+                        .par_iter()
+                        .map(|&t| self.settle_frame(t, shape, fits_now, &s))
+                        .collect();
+                    for (&t, r) in run.iter().zip(refitted) {
+                        fits[t] = FrameFit::new(r, std::mem::take(&mut fits[t].relabelled));
+                    }
+                    done += run.len();
                 }
-                // The neighbours in this frame's limb labels.
-                let after = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[t + 1..=k]);
-                let before = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[k + 1..=t]);
-                let anchor = match t {
-                    0 => kinematics::predict(&after(2), &after(1), 1.0),
-                    _ if t == n - 1 => kinematics::predict(&before(t - 2), &before(t - 1), 1.0),
-                    _ => smooth::blend(&before(t - 1), &after(t + 1), 0.5),
-                };
-                let prev = (t > 0).then(|| fits[t - 1].views.as_slice());
-                let obs = self.frame_observations(t, prev);
-                let targets = self.targets(t, &obs, Some(&anchor));
-                let r = fit::fit(self.model, shape, &fits[t].pose, &targets, &s, false);
-                fits[t] = FrameFit::new(r, std::mem::take(&mut fits[t].relabelled));
             }
         }
         timings.local += t0.elapsed().as_secs_f64();
         progress("settling", SETTLE_SWEEPS * n, SETTLE_SWEEPS * n);
         Ok(())
+    }
+
+    /// Frame t of a settling sweep refitted from its pose, anchored by its neighbours.
+    fn settle_frame(
+        &self,
+        t: usize,
+        shape: &[f64],
+        fits: &[FrameFit],
+        s: &FitSettings,
+    ) -> fit::FitResult {
+        let n = fits.len();
+        // The neighbours in this frame's limb labels.
+        let after = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[t + 1..=k]);
+        let before = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[k + 1..=t]);
+        let anchor = match t {
+            0 => kinematics::predict(&after(2), &after(1), 1.0),
+            _ if t == n - 1 => kinematics::predict(&before(t - 2), &before(t - 1), 1.0),
+            _ => smooth::blend(&before(t - 1), &after(t + 1), 0.5),
+        };
+        let prev = (t > 0).then(|| fits[t - 1].views.as_slice());
+        let obs = self.frame_observations(t, prev);
+        let targets = self.targets(t, &obs, Some(&anchor));
+        fit::fit(self.model, shape, &fits[t].pose, &targets, s, false)
     }
 
     /// Whether [`Clip::settle`] refits a track of `n` frames: settling is on, and there are
