@@ -268,12 +268,15 @@ fn bary_at(vis: &Visibility, i: usize) -> [f64; 3] {
 }
 
 /// Linearised energy at a pose/shape, summed over the views (Eq. 1): cost, normal equations
-/// and RMS silhouette error (px), with each view's model silhouette.
+/// and RMS silhouette error (px), with each view's model silhouette. `seen`: the model's
+/// silhouettes at this pose and shape already rendered, one per target.
+#[allow(clippy::too_many_arguments)]
 fn linearise(
     model: &BodyModel,
     rest: &RestShape,
     shape: &[f64],
     pose: &Pose,
+    seen: Option<Vec<ModelView>>,
     targets: &[FrameTarget],
     s: &FitSettings,
     with_shape: bool,
@@ -282,16 +285,25 @@ fn linearise(
     let m = if with_shape { model.shape_count() } else { 0 };
     let np = POSE_DOFS + m;
     // The views in parallel, each into its own sums, added up in view order.
-    let view_terms = |target: &FrameTarget| {
+    let view_terms = |(target, seen): (&FrameTarget, Option<ModelView>)| {
         let mut ne = Normal::new(np);
         let kin = Kinematics::new(model, rest, pose, with_shape);
         let mut pts = Points::new(model, rest, kin, with_shape);
-        let view = add_view(&mut ne, &mut pts, pose, target, s);
+        let view = seen.unwrap_or_else(|| model_view(model, rest, pose, target.cam));
+        add_view(&mut ne, &mut pts, &view, target, s);
         (ne, view)
+    };
+    let seen: Vec<Option<ModelView>> = match seen {
+        Some(views) => {
+            assert_eq!(views.len(), targets.len(), "one rendered view per target");
+            views.into_iter().map(Some).collect()
+        }
+        None => targets.iter().map(|_| None).collect(),
     };
     let (mut ne, mut views) = (Normal::new(np), Vec::with_capacity(targets.len()));
     for (i, (n, v)) in targets
         .par_iter()
+        .zip(seen)
         .map(view_terms)
         .collect::<Vec<_>>()
         .into_iter()
@@ -314,16 +326,16 @@ fn linearise(
     (ne, views)
 }
 
-/// One view's data terms: silhouette both ways, features and pins.
+/// One view's data terms against the model's silhouette `view`: silhouette both ways,
+/// features and pins.
 fn add_view(
     ne: &mut Normal,
     pts: &mut Points,
-    pose: &Pose,
+    view: &ModelView,
     target: &FrameTarget,
     s: &FitSettings,
-) -> ModelView {
-    let (model, cam) = (pts.model, target.cam);
-    let view = model_view(model, pts.rest, pose, cam);
+) {
+    let cam = target.cam;
     let np = ne.g.len();
     let w = target.matte.width;
     let mut row = vec![0.0; np];
@@ -388,7 +400,6 @@ fn add_view(
             ne.add(s.w_pin * (uv[axis] - f.target[axis]), &row);
         }
     }
-    view
 }
 
 /// The rotations about the vertical axis the twist prior holds near none.
@@ -496,10 +507,24 @@ pub fn fit(
     s: &FitSettings,
     solve_shape: bool,
 ) -> FitResult {
+    fit_seen(model, shape, pose, None, targets, s, solve_shape)
+}
+
+/// [`fit`] from a pose whose silhouettes in the targets' views, `seen` (one per target, with
+/// this shape: a previous fit's [`FitResult::views`]), are already rendered.
+pub fn fit_seen(
+    model: &BodyModel,
+    shape: &[f64],
+    pose: &Pose,
+    seen: Option<Vec<ModelView>>,
+    targets: &[FrameTarget],
+    s: &FitSettings,
+    solve_shape: bool,
+) -> FitResult {
     let mut shape = shape.to_vec();
     let mut rest = model.rest_shape(&shape);
     let mut pose = pose.clamped();
-    let (mut ne, mut views) = linearise(model, &rest, &shape, &pose, targets, s, solve_shape);
+    let (mut ne, mut views) = linearise(model, &rest, &shape, &pose, seen, targets, s, solve_shape);
     let mut mu = 1e-3;
     for _ in 0..s.iterations {
         let np = ne.g.len();
@@ -531,6 +556,7 @@ pub fn fit(
             &new_rest,
             &new_shape,
             &new_pose,
+            None,
             targets,
             s,
             solve_shape,
@@ -567,11 +593,13 @@ pub fn fit(
 /// H_ss − H_sp H_pp⁻¹ H_ps and g_s − H_sp H_pp⁻¹ g_p of the joint pose-and-shape equations.
 /// Summed over keyframes the latter is the Gauss-Newton step of the joint problem for the
 /// shape (as in bundle adjustment), so a shape change that the pose would absorb (height
-/// against crouching) is not taken at face value.
+/// against crouching) is not taken at face value. `seen`: the model's silhouettes at this
+/// pose and shape, one per target (a fit's [`FitResult::views`]).
 pub fn shape_normal(
     model: &BodyModel,
     shape: &[f64],
     pose: &Pose,
+    seen: Vec<ModelView>,
     targets: &[FrameTarget],
     s: &FitSettings,
     eliminate_pose: bool,
@@ -581,7 +609,7 @@ pub fn shape_normal(
         w_shape_prior: 0.0,
         ..s.clone()
     };
-    let (ne, _) = linearise(model, &rest, shape, pose, targets, &s, true);
+    let (ne, _) = linearise(model, &rest, shape, pose, Some(seen), targets, &s, true);
     let m = model.shape_count();
     let hss = ne.h.view((POSE_DOFS, POSE_DOFS), (m, m)).into_owned();
     let gs = ne.g.rows(POSE_DOFS, m).into_owned();

@@ -664,10 +664,12 @@ impl Clip<'_> {
     /// A sweep refits the even frames, then the odd ones: a frame's anchor and features come
     /// from its neighbours, of the other parity, so the frames of one parity are refitted in
     /// parallel (an end frame reads its next-but-one neighbour as it was before the half sweep).
+    /// `rendered`: whether the fits' silhouettes are of this shape (not after it changed).
     fn settle(
         &self,
         shape: &[f64],
         fits: &mut [FrameFit],
+        rendered: bool,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
@@ -686,7 +688,9 @@ impl Clip<'_> {
         // Frames refitted between progress reports (and abort checks).
         let batch = 8 * rayon::current_num_threads();
         let mut done = 0;
-        for _ in 0..SETTLE_SWEEPS {
+        for sweep in 0..SETTLE_SWEEPS {
+            // A refitted frame's silhouettes are of this shape.
+            let rendered = rendered || sweep > 0;
             for parity in 0..2 {
                 let frames: Vec<usize> = (parity..n).step_by(2).collect();
                 for run in frames.chunks(batch) {
@@ -696,7 +700,7 @@ impl Clip<'_> {
                     let fits_now: &[FrameFit] = fits;
                     let refitted: Vec<fit::FitResult> = run
                         .par_iter()
-                        .map(|&t| self.settle_frame(t, shape, fits_now, &s))
+                        .map(|&t| self.settle_frame(t, shape, fits_now, rendered, &s))
                         .collect();
                     for (&t, r) in run.iter().zip(refitted) {
                         fits[t] = FrameFit::new(r, std::mem::take(&mut fits[t].relabelled));
@@ -710,12 +714,14 @@ impl Clip<'_> {
         Ok(())
     }
 
-    /// Frame t of a settling sweep refitted from its pose, anchored by its neighbours.
+    /// Frame t of a settling sweep refitted from its pose, anchored by its neighbours;
+    /// `rendered`: whether its silhouettes are of this shape.
     fn settle_frame(
         &self,
         t: usize,
         shape: &[f64],
         fits: &[FrameFit],
+        rendered: bool,
         s: &FitSettings,
     ) -> fit::FitResult {
         let n = fits.len();
@@ -730,7 +736,8 @@ impl Clip<'_> {
         let prev = (t > 0).then(|| fits[t - 1].views.as_slice());
         let obs = self.frame_observations(t, prev);
         let targets = self.targets(t, &obs, Some(&anchor));
-        fit::fit(self.model, shape, &fits[t].pose, &targets, s, false)
+        let seen = rendered.then(|| fits[t].views.clone());
+        fit::fit_seen(self.model, shape, &fits[t].pose, seen, &targets, s, false)
     }
 
     /// Whether [`Clip::settle`] refits a track of `n` frames: settling is on, and there are
@@ -942,10 +949,11 @@ impl Clip<'_> {
                 .map(|&k| {
                     let targets: Vec<FrameTarget> =
                         self.views.iter().map(|v| v.target(k, &[], None)).collect();
-                    let pose = fit::fit(self.model, &shape, &poses[k], &targets, s, false).pose;
-                    let (hk, gk, _) =
-                        fit::shape_normal(self.model, &shape, &pose, &targets, s, metric);
-                    (pose, hk, gk)
+                    let r = fit::fit(self.model, &shape, &poses[k], &targets, s, false);
+                    let (hk, gk, _) = fit::shape_normal(
+                        self.model, &shape, &r.pose, r.views, &targets, s, metric,
+                    );
+                    (r.pose, hk, gk)
                 })
                 .collect();
             for (&k, (pose, hk, gk)) in keys.iter().zip(fitted) {
@@ -1008,7 +1016,7 @@ impl Clip<'_> {
                 progress,
                 timings,
             )?;
-            self.settle(&shape, fits, progress, timings)?;
+            self.settle(&shape, fits, false, progress, timings)?;
         }
         Ok(shape)
     }
@@ -1338,7 +1346,7 @@ fn run(
     if opts.turns {
         fits = clip.resolve_turns(&shape, fits, progress, &mut timings)?;
     }
-    clip.settle(&shape, &mut fits, progress, &mut timings)?;
+    clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
     let shape = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
     let cams = clip.views.iter().map(|v| v.cam.clone()).collect();
     let mut track = Track::new(model.hash(), cams, shape, frame_rate);
