@@ -133,8 +133,10 @@ fn projection_jacobian(cam: &Camera, p: Vector3<f64>) -> [[f64; 3]; 2] {
     }
 }
 
-/// Accumulates the normal equations of weighted residuals.
+/// Accumulates the normal equations of weighted residuals, or (without `jacobian`) only
+/// their cost, to judge a trial step.
 struct Normal {
+    jacobian: bool,
     h: DMatrix<f64>,
     g: DVector<f64>,
     cost: f64,
@@ -143,10 +145,12 @@ struct Normal {
 }
 
 impl Normal {
-    fn new(p: usize) -> Normal {
+    fn new(p: usize, jacobian: bool) -> Normal {
+        let q = if jacobian { p } else { 0 };
         Normal {
-            h: DMatrix::zeros(p, p),
-            g: DVector::zeros(p),
+            jacobian,
+            h: DMatrix::zeros(q, q),
+            g: DVector::zeros(q),
             cost: 0.0,
             sil_sq: 0.0,
             sil_n: 0,
@@ -165,6 +169,9 @@ impl Normal {
     /// the sums are complete).
     fn add(&mut self, r: f64, j: &[f64]) {
         self.cost += r * r;
+        if !self.jacobian {
+            return;
+        }
         let n = j.len();
         let h = self.h.as_mut_slice();
         for a in 0..n {
@@ -184,7 +191,7 @@ impl Normal {
     fn add_one(&mut self, i: usize, w: f64, value: f64) {
         let r = w * value;
         self.cost += r * r;
-        if w != 0.0 {
+        if self.jacobian && w != 0.0 {
             self.g[i] += w * r;
             self.h[(i, i)] += w * w;
         }
@@ -207,8 +214,19 @@ struct Points<'a> {
 }
 
 impl<'a> Points<'a> {
-    fn new(model: &'a BodyModel, rest: &'a RestShape, kin: Kinematics, with_shape: bool) -> Self {
-        let columns = POSE_DOFS + if with_shape { model.shape_count() } else { 0 };
+    /// Points with their Jacobians' columns, or (without `jacobian`) their positions only.
+    fn new(
+        model: &'a BodyModel,
+        rest: &'a RestShape,
+        kin: Kinematics,
+        with_shape: bool,
+        jacobian: bool,
+    ) -> Self {
+        let columns = match (jacobian, with_shape) {
+            (false, _) => 0,
+            (true, false) => POSE_DOFS,
+            (true, true) => POSE_DOFS + model.shape_count(),
+        };
         Points {
             model,
             rest,
@@ -227,6 +245,13 @@ impl<'a> Points<'a> {
         if s != u32::MAX {
             return s as usize;
         }
+        let s = self.points.len();
+        self.slot[v as usize] = s as u32;
+        if self.columns == 0 {
+            let p = self.kin.position(self.model, self.rest, v as usize);
+            self.points.push(p);
+            return s;
+        }
         let mut jac = [[0.0; 3]; POSE_DOFS];
         let mut sj = Vec::new();
         let p = self.kin.vertex(
@@ -236,8 +261,6 @@ impl<'a> Points<'a> {
             &mut jac,
             self.with_shape.then_some(&mut sj),
         );
-        let s = self.points.len();
-        self.slot[v as usize] = s as u32;
         self.points.push(p);
         self.cols.extend_from_slice(&jac);
         self.cols.extend(sj);
@@ -269,7 +292,8 @@ fn bary_at(vis: &Visibility, i: usize) -> [f64; 3] {
 
 /// Linearised energy at a pose/shape, summed over the views (Eq. 1): cost, normal equations
 /// and RMS silhouette error (px), with each view's model silhouette. `seen`: the model's
-/// silhouettes at this pose and shape already rendered, one per target.
+/// silhouettes at this pose and shape already rendered, one per target. Without `jacobian`,
+/// the cost alone (the same bits as with it).
 #[allow(clippy::too_many_arguments)]
 fn linearise(
     model: &BodyModel,
@@ -280,15 +304,16 @@ fn linearise(
     targets: &[FrameTarget],
     s: &FitSettings,
     with_shape: bool,
+    jacobian: bool,
 ) -> (Normal, Vec<ModelView>) {
     use rayon::prelude::*;
     let m = if with_shape { model.shape_count() } else { 0 };
     let np = POSE_DOFS + m;
     // The views in parallel, each into its own sums, added up in view order.
     let view_terms = |(target, seen): (&FrameTarget, Option<ModelView>)| {
-        let mut ne = Normal::new(np);
-        let kin = Kinematics::new(model, rest, pose, with_shape);
-        let mut pts = Points::new(model, rest, kin, with_shape);
+        let mut ne = Normal::new(np, jacobian);
+        let kin = Kinematics::new(model, rest, pose, with_shape && jacobian);
+        let mut pts = Points::new(model, rest, kin, with_shape, jacobian);
         let view = seen.unwrap_or_else(|| model_view(model, rest, pose, target.cam));
         add_view(&mut ne, &mut pts, &view, target, s);
         (ne, view)
@@ -300,7 +325,7 @@ fn linearise(
         }
         None => targets.iter().map(|_| None).collect(),
     };
-    let (mut ne, mut views) = (Normal::new(np), Vec::with_capacity(targets.len()));
+    let (mut ne, mut views) = (Normal::new(np, jacobian), Vec::with_capacity(targets.len()));
     for (i, (n, v)) in targets
         .par_iter()
         .zip(seen)
@@ -318,7 +343,7 @@ fn linearise(
     }
     add_priors(&mut ne, pose, shape, targets, s, with_shape);
     // Mirror the lower triangle.
-    for a in 0..np {
+    for a in 0..ne.g.len() {
         for b in 0..a {
             ne.h[(b, a)] = ne.h[(a, b)];
         }
@@ -429,7 +454,6 @@ fn add_priors(
     s: &FitSettings,
     with_shape: bool,
 ) {
-    let m = ne.g.len() - POSE_DOFS;
     let Some(first) = targets.first() else {
         return;
     };
@@ -473,7 +497,7 @@ fn add_priors(
         ne.add_one(d, s.w_arm * data, pose.0[d] - standing.0[d]);
     }
     if with_shape {
-        for (k, &c) in shape.iter().enumerate().take(m) {
+        for (k, &c) in shape.iter().enumerate() {
             ne.add_one(POSE_DOFS + k, s.w_shape_prior, c);
         }
     }
@@ -524,7 +548,17 @@ pub fn fit_seen(
     let mut shape = shape.to_vec();
     let mut rest = model.rest_shape(&shape);
     let mut pose = pose.clamped();
-    let (mut ne, mut views) = linearise(model, &rest, &shape, &pose, seen, targets, s, solve_shape);
+    let (mut ne, mut views) = linearise(
+        model,
+        &rest,
+        &shape,
+        &pose,
+        seen,
+        targets,
+        s,
+        solve_shape,
+        true,
+    );
     let mut mu = 1e-3;
     for _ in 0..s.iterations {
         let np = ne.g.len();
@@ -551,17 +585,24 @@ pub fn fit_seen(
         } else {
             rest.clone()
         };
-        let (ne2, views2) = linearise(
-            model,
-            &new_rest,
-            &new_shape,
-            &new_pose,
-            None,
-            targets,
-            s,
-            solve_shape,
-        );
-        if ne2.cost < ne.cost {
+        // The trial step judged by its cost alone; its Jacobians only once it is taken.
+        let lin = |seen, jacobian| {
+            linearise(
+                model,
+                &new_rest,
+                &new_shape,
+                &new_pose,
+                seen,
+                targets,
+                s,
+                solve_shape,
+                jacobian,
+            )
+        };
+        let (trial, seen) = lin(None, false);
+        if trial.cost < ne.cost {
+            let (ne2, views2) = lin(Some(seen), true);
+            debug_assert_eq!(ne2.cost, trial.cost);
             let gain = (ne.cost - ne2.cost) / ne.cost.max(1e-12);
             pose = new_pose;
             shape = new_shape;
@@ -609,7 +650,17 @@ pub fn shape_normal(
         w_shape_prior: 0.0,
         ..s.clone()
     };
-    let (ne, _) = linearise(model, &rest, shape, pose, Some(seen), targets, &s, true);
+    let (ne, _) = linearise(
+        model,
+        &rest,
+        shape,
+        pose,
+        Some(seen),
+        targets,
+        &s,
+        true,
+        true,
+    );
     let m = model.shape_count();
     let hss = ne.h.view((POSE_DOFS, POSE_DOFS), (m, m)).into_owned();
     let gs = ne.g.rows(POSE_DOFS, m).into_owned();

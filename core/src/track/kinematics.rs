@@ -140,16 +140,20 @@ impl Kinematics {
         }
     }
 
-    /// Posed position of rest vertex v and its pose Jacobian (3 × 28, column per DOF), plus the
-    /// shape Jacobian (3 × M) when the kinematics were built with shape.
-    pub fn vertex(
+    /// Posed position of rest vertex v (the same bits as [`Kinematics::vertex`]'s).
+    pub fn position(&self, model: &BodyModel, rest: &RestShape, v: usize) -> V3 {
+        self.skinned(model, rest, v).0
+    }
+
+    /// Rest vertex v skinned: its posed position, and per influence the joint, the weight and
+    /// the vertex moved by that joint alone.
+    #[inline]
+    fn skinned(
         &self,
         model: &BodyModel,
         rest: &RestShape,
         v: usize,
-        jac: &mut [[f64; 3]; POSE_DOFS],
-        shape_jac: Option<&mut Vec<[f64; 3]>>,
-    ) -> V3 {
+    ) -> (V3, [(usize, f64, V3); 4]) {
         let r = &rest.vertices[v];
         let x = V3::new(r[0] as f64, r[1] as f64, r[2] as f64);
         let js = model.skin.joints[v];
@@ -162,6 +166,20 @@ impl Kinematics {
             parts[k] = (j, ws[k] as f64, gx);
             p += ws[k] as f64 * gx;
         }
+        (p, parts)
+    }
+
+    /// Posed position of rest vertex v and its pose Jacobian (3 × 28, column per DOF), plus the
+    /// shape Jacobian (3 × M) when the kinematics were built with shape.
+    pub fn vertex(
+        &self,
+        model: &BodyModel,
+        rest: &RestShape,
+        v: usize,
+        jac: &mut [[f64; 3]; POSE_DOFS],
+        shape_jac: Option<&mut Vec<[f64; 3]>>,
+    ) -> V3 {
+        let (p, parts) = self.skinned(model, rest, v);
         for (d, col) in jac.iter_mut().enumerate() {
             let mut c = V3::zeros();
             match self.motions[d].1 {
