@@ -168,6 +168,42 @@ pub struct Timings {
     pub turns: f64,
 }
 
+impl Timings {
+    /// Adds the timings of work run side by side in `parts`, which took `wall` seconds in
+    /// all: each stage's share of their summed times, of the wall time.
+    fn add_side_by_side(&mut self, parts: &[Timings], wall: f64) {
+        let stages = |t: &Timings| {
+            [
+                t.features,
+                t.keyframes,
+                t.local,
+                t.global,
+                t.repair,
+                t.turns,
+            ]
+        };
+        let sum: [f64; 6] = std::array::from_fn(|i| parts.iter().map(|t| stages(t)[i]).sum());
+        let total: f64 = sum.iter().sum();
+        if total <= 0.0 {
+            return;
+        }
+        let k = wall / total;
+        for (a, b) in [
+            &mut self.features,
+            &mut self.keyframes,
+            &mut self.local,
+            &mut self.global,
+            &mut self.repair,
+            &mut self.turns,
+        ]
+        .into_iter()
+        .zip(sum)
+        {
+            *a += k * b;
+        }
+    }
+}
+
 /// Progress callback: (stage, done, total) → keep going?
 pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) -> bool + Sync);
 

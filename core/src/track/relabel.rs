@@ -143,16 +143,21 @@ impl Clip<'_> {
     ) -> Vec<FrameFit> {
         let t = done.len();
         let end = end.min(t + 1 + LOOKAHEAD);
-        let [a, b] = [swapped, kept].map(|f| {
+        // The two runs are independent: tracked side by side.
+        let track_on = |f: FrameFit| {
+            let mut times = Timings::default();
             let mut run = vec![f];
             while t + run.len() < end {
                 let start = self.predicted(first, done, &run);
                 let prev = run.last().map(|f| f.views.as_slice());
-                let next = self.fit_frame(t + run.len(), shape, &start, prev, timings);
+                let next = self.fit_frame(t + run.len(), shape, &start, prev, &mut times);
                 run.push(next);
             }
-            run
-        });
+            (run, times)
+        };
+        let t0 = Instant::now();
+        let ((a, ta), (b, tb)) = rayon::join(|| track_on(swapped), || track_on(kept));
+        timings.add_side_by_side(&[ta, tb], t0.elapsed().as_secs_f64());
         if self.run_cost(rest, t, &a) < self.run_cost(rest, t, &b) {
             a
         } else {
