@@ -874,8 +874,12 @@ impl Clip<'_> {
                 timings,
             )
         };
-        let first = run(0, pose, timings)?;
-        let second = run(1, &mirror, timings)?;
+        // The two runs are independent: tracked side by side.
+        let t0 = Instant::now();
+        let (mut ta, mut tb) = (Timings::default(), Timings::default());
+        let (first, second) = rayon::join(|| run(0, pose, &mut ta), || run(1, &mirror, &mut tb));
+        timings.add_side_by_side(&[ta, tb], t0.elapsed().as_secs_f64());
+        let (first, second) = (first?, second?);
         let (a, b) = (
             self.depth_cost(&rest, &first, 0..k),
             self.depth_cost(&rest, &second, 0..k),
@@ -1346,13 +1350,22 @@ fn run(
     } else {
         candidates
     };
-    let pose0 = candidates
-        .iter()
-        .take(INIT_CANDIDATES)
+    // The candidates are independent: fitted side by side.
+    use rayon::prelude::*;
+    let t0 = Instant::now();
+    let fitted: Vec<(f64, Pose, Timings)> = candidates[..candidates.len().min(INIT_CANDIDATES)]
+        .par_iter()
         .map(|c| {
-            let f = clip.fit_frame(0, &mean, c, None, &mut timings);
-            (clip.initial_score(&f.pose, &f.views), f.pose)
+            let mut times = Timings::default();
+            let f = clip.fit_frame(0, &mean, c, None, &mut times);
+            (clip.initial_score(&f.pose, &f.views), f.pose, times)
         })
+        .collect();
+    let times: Vec<Timings> = fitted.iter().map(|f| f.2.clone()).collect();
+    timings.add_side_by_side(&times, t0.elapsed().as_secs_f64());
+    let pose0 = fitted
+        .into_iter()
+        .map(|(score, pose, _)| (score, pose))
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|b| b.1)
         .ok_or(TrackerError::EmptyMatte { index: 0 })?;
