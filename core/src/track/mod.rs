@@ -1413,6 +1413,29 @@ fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Work run side by side shares its wall time out by each stage's share of the summed times.
+    #[test]
+    fn side_by_side_timings_share_out_the_wall_time() {
+        let a = Timings {
+            local: 3.0,
+            global: 1.0,
+            ..Timings::default()
+        };
+        let b = Timings {
+            local: 1.0,
+            repair: 1.0,
+            ..Timings::default()
+        };
+        let mut t = Timings {
+            local: 0.5,
+            ..Timings::default()
+        };
+        t.add_side_by_side(&[a, b], 3.0);
+        assert_eq!((t.local, t.global, t.repair), (0.5 + 2.0, 0.5, 0.5));
+        t.add_side_by_side(&[Timings::default()], 1.0);
+        assert_eq!(t.local, 2.5);
+    }
     use crate::model::skeleton::JOINT_COUNT;
     use crate::synth::{motion::Motion, Scene, SynthOptions};
 
