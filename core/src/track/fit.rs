@@ -12,6 +12,7 @@ use crate::camera::Camera;
 use crate::model::{BodyModel, Pose, RestShape, POSE_DOFS};
 use crate::render::{self, Visibility};
 use nalgebra::{DMatrix, DVector, Vector3};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// A surface point (barycentric in a triangle) that should project to `target`.
 #[derive(Clone, Copy, Debug)]
@@ -512,6 +513,16 @@ fn root_turn(pose: &Pose, prev: &Pose) -> Vector3<f64> {
     v(pose) - super::smooth::nearest_turn(v(prev), v(pose))
 }
 
+/// A trial step of [`fit_seen`], judged by its cost.
+struct Trial {
+    pose: Pose,
+    shape: Vec<f64>,
+    rest: RestShape,
+    cost: f64,
+    /// The model's silhouettes there.
+    seen: Vec<ModelView>,
+}
+
 pub struct FitResult {
     pub pose: Pose,
     pub shape: Vec<f64>,
@@ -559,54 +570,93 @@ pub fn fit_seen(
         solve_shape,
         true,
     );
-    let mut mu = 1e-3;
-    for _ in 0..s.iterations {
-        let np = ne.g.len();
+    // A trial step at damping μ from the current linearisation: None where the damped
+    // normal matrix is singular; else the pose, shape and rest it leads to, judged by its
+    // cost alone (its Jacobians are computed only once it is taken).
+    let attempt = |ne: &Normal, pose: &Pose, shape: &[f64], rest: &RestShape, mu: f64| {
         let mut a = ne.h.clone();
-        for d in 0..np {
+        for d in 0..ne.g.len() {
             a[(d, d)] += mu * a[(d, d)] + 1e-6;
         }
-        let Some(step) = a.cholesky().map(|c| c.solve(&(-&ne.g))) else {
-            mu *= 10.0;
-            continue;
-        };
-        let new_pose = apply_step(&pose, &step.as_slice()[..POSE_DOFS]);
-        let new_shape: Vec<f64> = if solve_shape {
-            shape
+        let step = a.cholesky().map(|c| c.solve(&(-&ne.g)))?;
+        let new_pose = apply_step(pose, &step.as_slice()[..POSE_DOFS]);
+        let (new_shape, new_rest) = if solve_shape {
+            let sh: Vec<f64> = shape
                 .iter()
                 .zip(&step.as_slice()[POSE_DOFS..])
                 .map(|(a, b)| a + b)
-                .collect()
+                .collect();
+            let r = model.rest_shape(&sh);
+            (sh, r)
         } else {
-            shape.clone()
+            (shape.to_vec(), rest.clone())
         };
-        let new_rest = if solve_shape {
-            model.rest_shape(&new_shape)
-        } else {
-            rest.clone()
+        let (trial, seen) = linearise(
+            model,
+            &new_rest,
+            &new_shape,
+            &new_pose,
+            None,
+            targets,
+            s,
+            solve_shape,
+            false,
+        );
+        Some(Trial {
+            pose: new_pose,
+            shape: new_shape,
+            rest: new_rest,
+            cost: trial.cost,
+            seen,
+        })
+    };
+    let mut mu = 1e-3;
+    // The trial a rejection leads to (at 10 μ from the same linearisation), tried side by
+    // side with the one before it: the same steps as one after the other, sooner.
+    let mut next: Option<Option<Trial>> = None;
+    for i in 0..s.iterations {
+        let tried = match next.take() {
+            Some(t) => t,
+            None if i + 1 < s.iterations && mu * 10.0 <= 1e4 => {
+                let taken = AtomicBool::new(false);
+                let (t, after) = rayon::join(
+                    || {
+                        let t = attempt(&ne, &pose, &shape, &rest, mu);
+                        let better = t.as_ref().is_some_and(|t| t.cost < ne.cost);
+                        taken.store(better, Ordering::Relaxed);
+                        t
+                    },
+                    // Not started once the first is taken (run after it on this thread).
+                    || {
+                        (!taken.load(Ordering::Relaxed))
+                            .then(|| attempt(&ne, &pose, &shape, &rest, mu * 10.0))
+                    },
+                );
+                next = after;
+                t
+            }
+            None => attempt(&ne, &pose, &shape, &rest, mu),
         };
-        // The trial step judged by its cost alone; its Jacobians only once it is taken.
-        let lin = |seen, jacobian| {
-            linearise(
+        let Some(t) = tried else {
+            mu *= 10.0;
+            continue;
+        };
+        if t.cost < ne.cost {
+            next = None;
+            let (ne2, views2) = linearise(
                 model,
-                &new_rest,
-                &new_shape,
-                &new_pose,
-                seen,
+                &t.rest,
+                &t.shape,
+                &t.pose,
+                Some(t.seen),
                 targets,
                 s,
                 solve_shape,
-                jacobian,
-            )
-        };
-        let (trial, seen) = lin(None, false);
-        if trial.cost < ne.cost {
-            let (ne2, views2) = lin(Some(seen), true);
-            debug_assert_eq!(ne2.cost, trial.cost);
+                true,
+            );
+            debug_assert_eq!(ne2.cost, t.cost);
             let gain = (ne.cost - ne2.cost) / ne.cost.max(1e-12);
-            pose = new_pose;
-            shape = new_shape;
-            rest = new_rest;
+            (pose, shape, rest) = (t.pose, t.shape, t.rest);
             ne = ne2;
             views = views2;
             mu = (mu * 0.3).max(1e-7);
