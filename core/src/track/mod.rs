@@ -26,6 +26,7 @@ use fit::{FitSettings, FrameTarget, ModelView, SurfaceObs};
 use image::Gray;
 use mask::Mask;
 use std::ops::RangeInclusive;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 #[derive(Clone, Debug)]
@@ -861,8 +862,14 @@ impl Clip<'_> {
         }
         let rest = self.model.rest_shape(shape);
         let mirror = init::depth_mirror(&rest, pose);
+        // Each run's frames done, reported as their sum (the runs go side by side).
+        let done = [AtomicUsize::new(0), AtomicUsize::new(0)];
         let run = |i: usize, start: &Pose, timings: &mut Timings| {
-            let report = |_: &str, done: usize, _: usize| progress("facing", i * k + done, 2 * k);
+            let report = |_: &str, d: usize, _: usize| {
+                done[i].store(d, Ordering::Relaxed);
+                let both = done.iter().map(|d| d.load(Ordering::Relaxed)).sum();
+                progress("facing", both, 2 * k)
+            };
             self.pass_from(
                 shape,
                 Vec::new(),
