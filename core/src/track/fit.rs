@@ -342,7 +342,7 @@ fn linearise(
         }
         views.push(v);
     }
-    add_priors(&mut ne, pose, shape, targets, s, with_shape);
+    add_priors(&mut ne, pose, &shape[..m.min(shape.len())], targets, s);
     // Mirror the lower triangle.
     for a in 0..ne.g.len() {
         for b in 0..a {
@@ -447,13 +447,13 @@ pub const ARM_HANG: [&str; 4] = [
 ];
 
 /// Priors: smoothness to the previous frame, twists, arms, shape Mahalanobis.
+/// `shape`: the coefficients solved for (none when only the pose is).
 fn add_priors(
     ne: &mut Normal,
     pose: &Pose,
     shape: &[f64],
     targets: &[FrameTarget],
     s: &FitSettings,
-    with_shape: bool,
 ) {
     let Some(first) = targets.first() else {
         return;
@@ -497,10 +497,8 @@ fn add_priors(
         let d = Pose::dof(name).expect("known DOF");
         ne.add_one(d, s.w_arm * data, pose.0[d] - standing.0[d]);
     }
-    if with_shape {
-        for (k, &c) in shape.iter().enumerate() {
-            ne.add_one(POSE_DOFS + k, s.w_shape_prior, c);
-        }
+    for (k, &c) in shape.iter().enumerate() {
+        ne.add_one(POSE_DOFS + k, s.w_shape_prior, c);
     }
 }
 
