@@ -368,6 +368,10 @@ fn add_view(
     let mut cols = Vec::new();
     let project_row =
         |row: &mut Vec<f64>, p: Vector3<f64>, cols: &[[f64; 3]], grad: [f64; 2], weight: f64| {
+            // Judging a trial step by its cost: no columns, no row.
+            if cols.is_empty() {
+                return;
+            }
             let jp = projection_jacobian(cam, p);
             let a: [f64; 3] = std::array::from_fn(|i| grad[0] * jp[0][i] + grad[1] * jp[1][i]);
             for (r, c) in row.iter_mut().zip(cols) {
@@ -515,7 +519,8 @@ fn root_turn(pose: &Pose, prev: &Pose) -> Vector3<f64> {
 struct Trial {
     pose: Pose,
     shape: Vec<f64>,
-    rest: RestShape,
+    /// The rest shape of `shape` where the shape is solved (else it is the fit's own).
+    rest: Option<RestShape>,
     cost: f64,
     /// The model's silhouettes there.
     seen: Vec<ModelView>,
@@ -585,13 +590,13 @@ pub fn fit_seen(
                 .map(|(a, b)| a + b)
                 .collect();
             let r = model.rest_shape(&sh);
-            (sh, r)
+            (sh, Some(r))
         } else {
-            (shape.to_vec(), rest.clone())
+            (shape.to_vec(), None)
         };
         let (trial, seen) = linearise(
             model,
-            &new_rest,
+            new_rest.as_ref().unwrap_or(rest),
             &new_shape,
             &new_pose,
             None,
@@ -643,7 +648,7 @@ pub fn fit_seen(
             next = None;
             let (ne2, views2) = linearise(
                 model,
-                &t.rest,
+                t.rest.as_ref().unwrap_or(&rest),
                 &t.shape,
                 &t.pose,
                 Some(t.seen),
@@ -654,7 +659,10 @@ pub fn fit_seen(
             );
             debug_assert_eq!(ne2.cost, t.cost);
             let gain = (ne.cost - ne2.cost) / ne.cost.max(1e-12);
-            (pose, shape, rest) = (t.pose, t.shape, t.rest);
+            (pose, shape) = (t.pose, t.shape);
+            if let Some(r) = t.rest {
+                rest = r;
+            }
             ne = ne2;
             views = views2;
             mu = (mu * 0.3).max(1e-7);

@@ -170,26 +170,9 @@ pub struct Timings {
 }
 
 impl Timings {
-    /// Adds the timings of work run side by side in `parts`, which took `wall` seconds in
-    /// all: each stage's share of their summed times, of the wall time.
-    fn add_side_by_side(&mut self, parts: &[Timings], wall: f64) {
-        let stages = |t: &Timings| {
-            [
-                t.features,
-                t.keyframes,
-                t.local,
-                t.global,
-                t.repair,
-                t.turns,
-            ]
-        };
-        let sum: [f64; 6] = std::array::from_fn(|i| parts.iter().map(|t| stages(t)[i]).sum());
-        let total: f64 = sum.iter().sum();
-        if total <= 0.0 {
-            return;
-        }
-        let k = wall / total;
-        for (a, b) in [
+    /// Every stage's seconds.
+    fn stages_mut(&mut self) -> [&mut f64; 6] {
+        [
             &mut self.features,
             &mut self.keyframes,
             &mut self.local,
@@ -197,10 +180,24 @@ impl Timings {
             &mut self.repair,
             &mut self.turns,
         ]
-        .into_iter()
-        .zip(sum)
-        {
-            *a += k * b;
+    }
+
+    /// Adds the timings of work run side by side in `parts`, which took `wall` seconds in
+    /// all: each stage's share of their summed times, of the wall time.
+    fn add_side_by_side(&mut self, parts: impl IntoIterator<Item = Timings>, wall: f64) {
+        let mut sum = Timings::default();
+        for mut part in parts {
+            for (a, b) in sum.stages_mut().into_iter().zip(part.stages_mut()) {
+                *a += *b;
+            }
+        }
+        let total: f64 = sum.stages_mut().into_iter().map(|t| *t).sum();
+        if total <= 0.0 {
+            return;
+        }
+        let k = wall / total;
+        for (a, b) in self.stages_mut().into_iter().zip(sum.stages_mut()) {
+            *a += k * *b;
         }
     }
 }
@@ -885,7 +882,7 @@ impl Clip<'_> {
         let t0 = Instant::now();
         let (mut ta, mut tb) = (Timings::default(), Timings::default());
         let (first, second) = rayon::join(|| run(0, pose, &mut ta), || run(1, &mirror, &mut tb));
-        timings.add_side_by_side(&[ta, tb], t0.elapsed().as_secs_f64());
+        timings.add_side_by_side([ta, tb], t0.elapsed().as_secs_f64());
         let (first, second) = (first?, second?);
         let (a, b) = (
             self.depth_cost(&rest, &first, 0..k),
@@ -1360,19 +1357,18 @@ fn run(
     // The candidates are independent: fitted side by side.
     use rayon::prelude::*;
     let t0 = Instant::now();
-    let fitted: Vec<(f64, Pose, Timings)> = candidates[..candidates.len().min(INIT_CANDIDATES)]
+    let (scored, times): (Vec<(f64, Pose)>, Vec<Timings>) = candidates
+        [..candidates.len().min(INIT_CANDIDATES)]
         .par_iter()
         .map(|c| {
             let mut times = Timings::default();
             let f = clip.fit_frame(0, &mean, c, None, &mut times);
-            (clip.initial_score(&f.pose, &f.views), f.pose, times)
+            ((clip.initial_score(&f.pose, &f.views), f.pose), times)
         })
-        .collect();
-    let times: Vec<Timings> = fitted.iter().map(|f| f.2.clone()).collect();
-    timings.add_side_by_side(&times, t0.elapsed().as_secs_f64());
-    let pose0 = fitted
+        .unzip();
+    timings.add_side_by_side(times, t0.elapsed().as_secs_f64());
+    let pose0 = scored
         .into_iter()
-        .map(|(score, pose, _)| (score, pose))
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|b| b.1)
         .ok_or(TrackerError::EmptyMatte { index: 0 })?;
@@ -1420,6 +1416,8 @@ fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::skeleton::JOINT_COUNT;
+    use crate::synth::{motion::Motion, Scene, SynthOptions};
 
     /// Work run side by side shares its wall time out by each stage's share of the summed times.
     #[test]
@@ -1438,13 +1436,11 @@ mod tests {
             local: 0.5,
             ..Timings::default()
         };
-        t.add_side_by_side(&[a, b], 3.0);
+        t.add_side_by_side([a, b], 3.0);
         assert_eq!((t.local, t.global, t.repair), (0.5 + 2.0, 0.5, 0.5));
-        t.add_side_by_side(&[Timings::default()], 1.0);
+        t.add_side_by_side([Timings::default()], 1.0);
         assert_eq!(t.local, 2.5);
     }
-    use crate::model::skeleton::JOINT_COUNT;
-    use crate::synth::{motion::Motion, Scene, SynthOptions};
 
     /// A monocular jog (seed 1, 640×360, 54° from facing the camera) started from the depth
     /// mirror of its true first pose (the same silhouette, facing away) comes out of the probe

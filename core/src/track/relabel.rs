@@ -157,7 +157,7 @@ impl Clip<'_> {
         };
         let t0 = Instant::now();
         let ((a, ta), (b, tb)) = rayon::join(|| track_on(swapped), || track_on(kept));
-        timings.add_side_by_side(&[ta, tb], t0.elapsed().as_secs_f64());
+        timings.add_side_by_side([ta, tb], t0.elapsed().as_secs_f64());
         if self.run_cost(rest, t, &a) < self.run_cost(rest, t, &b) {
             a
         } else {
