@@ -332,6 +332,7 @@ pub fn build(
         build,
         hash: String::new(),
         body_gram_inv: Vec::new(),
+        fit_mesh: Default::default(),
     };
     // Round-trip through the file format so the result carries its hash and derived tables.
     BodyModel::from_bytes(&model.to_bytes()?)

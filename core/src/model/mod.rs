@@ -11,6 +11,7 @@ pub mod assets;
 pub mod attributes;
 pub mod build;
 pub mod file;
+pub mod fit_mesh;
 pub mod measure;
 pub mod pca;
 pub mod population;
@@ -98,6 +99,9 @@ pub struct BodyModel {
     /// (B_bodyᵀ B_body)⁻¹ for projecting a mesh onto the shape space.
     #[serde(skip)]
     body_gram_inv: Vec<f64>,
+    /// The decimated skin the tracker renders, made on first use.
+    #[serde(skip)]
+    fit_mesh: std::sync::OnceLock<fit_mesh::FitMesh>,
 }
 
 /// A rest-pose body: skin vertices and joint centres.
@@ -215,6 +219,20 @@ impl BodyModel {
     ) {
         let g = skeleton::joint_transforms(&rest.joints, pose);
         self.skin.apply_some(&g, &rest.vertices, which, out);
+    }
+
+    /// The fitting mesh: the skin decimated at the mean shape (see [`fit_mesh`]).
+    pub fn fit_mesh(&self) -> &fit_mesh::FitMesh {
+        self.fit_mesh.get_or_init(|| {
+            let rest = RestShape::from_flat(&self.mean, self.vertex_count);
+            fit_mesh::FitMesh::new(&rest.vertices, &self.triangles, &self.skin)
+        })
+    }
+
+    /// The listed vertices of a rest shape posed, in the list's order.
+    pub fn pose_rest_list(&self, pose: &Pose, rest: &RestShape, which: &[u32]) -> Vec<[f32; 3]> {
+        let g = skeleton::joint_transforms(&rest.joints, pose);
+        self.skin.apply_list(&g, &rest.vertices, which)
     }
 
     /// pose(Φ, Λ): posed vertices and joints.

@@ -360,6 +360,20 @@ impl Skin {
         }
     }
 
+    /// The listed vertices skinned, in the list's order.
+    pub fn apply_list(
+        &self,
+        g: &[Isometry3<f64>; JOINT_COUNT],
+        rest: &[[f32; 3]],
+        which: &[u32],
+    ) -> Vec<[f32; 3]> {
+        let m = blend_matrices(g);
+        which
+            .iter()
+            .map(|&i| self.vertex(&m, i as usize, rest[i as usize]))
+            .collect()
+    }
+
     #[inline]
     fn vertex(&self, m: &[[f32; 12]], i: usize, v: [f32; 3]) -> [f32; 3] {
         let mut b = [0f32; 12];

@@ -14,10 +14,11 @@ use crate::render::{self, Visibility};
 use nalgebra::{DMatrix, DVector, Vector3};
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// A surface point (barycentric in a triangle) that should project to `target`.
+/// A surface point (barycentric in a triangle, given by its model vertices) that should
+/// project to `target`.
 #[derive(Clone, Copy, Debug)]
 pub struct SurfaceObs {
-    pub triangle: u32,
+    pub corners: [u32; 3],
     pub bary: [f64; 3],
     pub target: [f64; 2],
 }
@@ -79,29 +80,49 @@ pub struct FrameTarget<'a> {
     pub previous: Option<&'a Pose>,
 }
 
-/// Model silhouette at a pose: visibility and the contour pixels.
+/// Model silhouette at a pose, rendered from the fitting mesh ([`BodyModel::fit_mesh`]):
+/// visibility (its triangles) and the contour pixels.
 #[derive(Clone)]
 pub struct ModelView {
     pub vis: Visibility,
     pub contour: Vec<usize>,
 }
 
+impl ModelView {
+    /// The model vertices of the fitting-mesh triangle seen at pixel i, with the barycentric
+    /// weights of its centre, if any.
+    pub fn surface_at(&self, model: &BodyModel, i: usize) -> Option<([u32; 3], [f64; 3])> {
+        let t = self.vis.triangle(i);
+        (t != render::NO_TRIANGLE)
+            .then(|| (model.fit_mesh().corners[t as usize], bary_at(&self.vis, i)))
+    }
+}
+
 pub fn model_view(model: &BodyModel, rest: &RestShape, pose: &Pose, cam: &Camera) -> ModelView {
-    let mut posed = Vec::new();
-    model.pose_rest(pose, rest, &mut posed);
+    let mesh = model.fit_mesh();
+    let posed = model.pose_rest_list(pose, rest, &mesh.vertices);
     let uvz = render::project(cam, &posed);
-    let vis = render::rasterize_view(cam, &uvz, &model.triangles);
+    let vis = render::rasterize_view(cam, &uvz, &mesh.triangles);
     let contour = vis.contour();
     ModelView { vis, contour }
 }
 
-/// The model's silhouette at a pose, as the pixels it covers.
+/// The model's silhouette at a pose (all model vertices posed), as the pixels the fitting
+/// mesh covers.
 pub fn coverage(model: &BodyModel, posed: &[[f32; 3]], cam: &Camera) -> render::Coverage {
     let [w, h] = cam.image_size();
-    let uvz = render::project(cam, posed);
+    let mesh = model.fit_mesh();
+    let uvz: Vec<[f64; 3]> = mesh
+        .vertices
+        .iter()
+        .map(|&v| {
+            let p = posed[v as usize];
+            cam.project([p[0] as f64, p[1] as f64, p[2] as f64])
+        })
+        .collect();
     render::coverage(
         &uvz,
-        &model.triangles,
+        &mesh.triangles,
         w as usize,
         h as usize,
         render::min_depth(cam),
@@ -268,9 +289,9 @@ impl<'a> Points<'a> {
         s
     }
 
-    /// The surface point at barycentric `bary` in triangle `tri`, its columns into `cols`.
-    fn surface(&mut self, tri: u32, bary: [f64; 3], cols: &mut Vec<[f64; 3]>) -> Vector3<f64> {
-        let t = self.model.triangles[tri as usize];
+    /// The surface point at barycentric `bary` in the triangle of model vertices `t`, its
+    /// columns into `cols`.
+    fn surface(&mut self, t: [u32; 3], bary: [f64; 3], cols: &mut Vec<[f64; 3]>) -> Vector3<f64> {
         let mut p = Vector3::zeros();
         cols.clear();
         cols.resize(self.columns, [0.0; 3]);
@@ -379,8 +400,10 @@ fn add_view(
             }
         };
     // Model contour → matte edge: r = SDF_matte(π(P)).
+    let corners = &pts.model.fit_mesh().corners;
     for &i in view.contour.iter().step_by(s.stride) {
-        let p = pts.surface(view.vis.triangle(i), bary_at(&view.vis, i), &mut cols);
+        let tri = corners[view.vis.triangle(i) as usize];
+        let p = pts.surface(tri, bary_at(&view.vis, i), &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let (d, grad) = target.matte.sdf_at(uv[0], uv[1]);
         if d.abs() > s.max_distance {
@@ -397,7 +420,8 @@ fn add_view(
         let Some(j) = nearest.get(i, s.max_distance) else {
             continue;
         };
-        let p = pts.surface(view.vis.triangle(j), bary_at(&view.vis, j), &mut cols);
+        let tri = corners[view.vis.triangle(j) as usize];
+        let p = pts.surface(tri, bary_at(&view.vis, j), &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
         for axis in 0..2 {
@@ -411,7 +435,7 @@ fn add_view(
     }
     // Features: the surface point under a feature at t−1 follows it (Cauchy-weighted).
     for f in target.features {
-        let p = pts.surface(f.triangle, f.bary, &mut cols);
+        let p = pts.surface(f.corners, f.bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let r = [uv[0] - f.target[0], uv[1] - f.target[1]];
         let n = (r[0] * r[0] + r[1] * r[1]).sqrt();
@@ -423,7 +447,7 @@ fn add_view(
     }
     // Pins: r = π(P) − target, at full weight.
     for f in target.pins {
-        let p = pts.surface(f.triangle, f.bary, &mut cols);
+        let p = pts.surface(f.corners, f.bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         for (grad, axis) in [([1.0, 0.0], 0), ([0.0, 1.0], 1)] {
             project_row(&mut row, p, &cols, grad, s.w_pin);

@@ -78,7 +78,7 @@ pub fn chain_errors(model: &BodyModel, view: &ModelView, matte: &Mask) -> [f64; 
     let mut sum = [0.0; 5];
     let mut n = [0usize; 5];
     for &i in &view.contour {
-        let t = model.triangles[view.vis.triangle(i) as usize];
+        let t = model.fit_mesh().corners[view.vis.triangle(i) as usize];
         let j = model.skin.dominant_joint(t[0] as usize);
         if let Some(c) = CHAINS.iter().position(|c| c.joints.contains(&j)) {
             sum[c] += matte.sdf[i].abs() as f64;

@@ -20,7 +20,7 @@ mod turns;
 
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose};
-use crate::render::{self, NO_TRIANGLE};
+use crate::render;
 use crate::trackfile::{FrameTrack, Pin, Track, ViewFit};
 use fit::{FitSettings, FrameTarget, ModelView, SurfaceObs};
 use image::Gray;
@@ -367,7 +367,7 @@ impl<'a> View<'a> {
     }
 
     /// Surface points under the features of frame t−1 that were tracked into frame t.
-    fn observations(&self, t: usize, prev: &ModelView) -> Vec<SurfaceObs> {
+    fn observations(&self, model: &BodyModel, t: usize, prev: &ModelView) -> Vec<SurfaceObs> {
         let w = prev.vis.width;
         let before: std::collections::HashMap<u32, [f32; 2]> =
             self.features[t - 1].iter().copied().collect();
@@ -379,15 +379,11 @@ impl<'a> View<'a> {
                 if x >= w || y >= prev.vis.height {
                     return None;
                 }
-                let i = y * w + x;
-                let tri = prev.vis.triangle(i);
-                (tri != NO_TRIANGLE).then(|| {
-                    let [b1, b2] = prev.vis.bary(i).map(|b| b as f64);
-                    SurfaceObs {
-                        triangle: tri,
-                        bary: [1.0 - b1 - b2, b1, b2],
-                        target: [q[0] as f64 + 0.5, q[1] as f64 + 0.5],
-                    }
+                let (corners, bary) = prev.surface_at(model, y * w + x)?;
+                Some(SurfaceObs {
+                    corners,
+                    bary,
+                    target: [q[0] as f64 + 0.5, q[1] as f64 + 0.5],
                 })
             })
             .collect()
@@ -426,30 +422,23 @@ impl<'a> View<'a> {
             Some((s, v)) => s.xor(v, posed, &self.cam, matte),
             None => global::xor(fit::coverage(model, posed, &self.cam).covered(), matte),
         };
-        xor as f64
-            + self.feature_cost(model, posed, obs)
-            + PIN_SCORE * self.pin_cost(model, posed, t)
+        xor as f64 + self.feature_cost(posed, obs) + PIN_SCORE * self.pin_cost(posed, t)
     }
 
     /// The pins' squared residuals at frame t (pixels²).
-    fn pin_cost(&self, model: &BodyModel, posed: &[[f32; 3]], t: usize) -> f64 {
-        self.pins[t]
-            .iter()
-            .map(|o| self.residual(model, posed, o))
-            .sum()
+    fn pin_cost(&self, posed: &[[f32; 3]], t: usize) -> f64 {
+        self.pins[t].iter().map(|o| self.residual(posed, o)).sum()
     }
 
     /// Squared image residual (pixels²) of surface observation `o`.
-    fn residual(&self, model: &BodyModel, posed: &[[f32; 3]], o: &SurfaceObs) -> f64 {
-        let uv = self.cam.project(surface_point(model, posed, o));
+    fn residual(&self, posed: &[[f32; 3]], o: &SurfaceObs) -> f64 {
+        let uv = self.cam.project(surface_point(posed, o));
         (uv[0] - o.target[0]).powi(2) + (uv[1] - o.target[1]).powi(2)
     }
 
     /// The features' robust residuals: squared pixels, each capped at 25.
-    fn feature_cost(&self, model: &BodyModel, posed: &[[f32; 3]], obs: &[SurfaceObs]) -> f64 {
-        obs.iter()
-            .map(|o| self.residual(model, posed, o).min(25.0))
-            .sum()
+    fn feature_cost(&self, posed: &[[f32; 3]], obs: &[SurfaceObs]) -> f64 {
+        obs.iter().map(|o| self.residual(posed, o).min(25.0)).sum()
     }
 }
 
@@ -471,17 +460,42 @@ impl Clip<'_> {
         let search = search.filter(|s| s.applies(pose));
         let posed = match search {
             Some(s) => s.pose(self.model, rest, pose),
-            None => {
-                let mut posed = Vec::new();
-                self.model.pose_rest(pose, rest, &mut posed);
-                posed
-            }
+            None => self.pose_scored(rest, pose, t),
         };
         self.views
             .iter()
             .enumerate()
             .map(|(v, view)| view.score(self.model, &posed, t, &obs[v], search.map(|s| (s, v))))
             .sum()
+    }
+
+    /// The model vertices the global score at frame t reads: the fitting mesh's (silhouette
+    /// and features) and the pinned ones, ascending.
+    fn scored_vertices(&self, t: usize) -> std::borrow::Cow<'_, [u32]> {
+        let mesh = &self.model.fit_mesh().vertices;
+        let pinned: Vec<u32> = self
+            .views
+            .iter()
+            .flat_map(|v| &v.pins[t])
+            .flat_map(|o| o.corners)
+            .filter(|v| mesh.binary_search(v).is_err())
+            .collect();
+        if pinned.is_empty() {
+            return mesh.into();
+        }
+        let mut all = [mesh.as_slice(), &pinned].concat();
+        all.sort_unstable();
+        all.dedup();
+        all.into()
+    }
+
+    /// The posed vertices the global score at frame t reads ([`Clip::scored_vertices`]);
+    /// the others are left at the origin.
+    fn pose_scored(&self, rest: &crate::model::RestShape, pose: &Pose, t: usize) -> Vec<[f32; 3]> {
+        let mut posed = vec![[0.0; 3]; self.model.vertex_count];
+        self.model
+            .pose_rest_some(pose, rest, &self.scored_vertices(t), &mut posed);
+        posed
     }
 
     /// The global score of a pose without its features: the silhouette XOR at frame t plus
@@ -537,7 +551,7 @@ impl Clip<'_> {
             .iter()
             .enumerate()
             .map(|(v, view)| {
-                prev.map(|p| view.observations(t, &p[v]))
+                prev.map(|p| view.observations(self.model, t, &p[v]))
                     .unwrap_or_default()
             })
             .collect()
@@ -574,10 +588,9 @@ impl Clip<'_> {
         let pinned = |c: usize| {
             let pair = [Some(c), global::CHAINS[c].mirror];
             self.views.iter().flat_map(|v| &v.pins[t]).any(|o| {
-                let tri = self.model.triangles[o.triangle as usize];
                 pair.iter()
                     .flatten()
-                    .any(|&k| tri.iter().any(|&v| self.splits[k].moves(v)))
+                    .any(|&k| o.corners.iter().any(|&v| self.splits[k].moves(v)))
             })
         };
         let pinned_pairs: Vec<usize> = global::pairs().filter(|&c| pinned(c)).collect();
@@ -609,10 +622,11 @@ impl Clip<'_> {
             // Limbs that stay wrong get a particle search; a limb pair is always tested for
             // a crossing-over swap.
             let (p, x) = if *e > self.opts.chain_threshold {
-                let mut posed = Vec::new();
-                self.model.pose_rest(&pose, &rest, &mut posed);
+                let posed = self.pose_scored(&rest, &pose, t);
                 let views = self.views.iter().map(|v| (&v.cam, &v.mattes[t]));
-                let search = silhouette::ChainSearch::new(&self.splits[c], &pose, posed, views);
+                let scored = self.scored_vertices(t);
+                let search =
+                    silhouette::ChainSearch::new(&self.splits[c], &pose, posed, &scored, views);
                 let score = |p: &Pose| self.global_score(&rest, p, t, &obs, Some(&search));
                 global::search_chain(&pose, c, self.opts.particles, t as u64, margin, &score)
             } else {
@@ -919,11 +933,11 @@ impl Clip<'_> {
             let f = &run[t];
             self.model.pose_rest(&f.pose, rest, &mut posed);
             if t > 0 {
-                let obs = view.observations(t, &run[t - 1].views[0]);
-                features += view.feature_cost(self.model, &posed, &obs);
+                let obs = view.observations(self.model, t, &run[t - 1].views[0]);
+                features += view.feature_cost(&posed, &obs);
                 count += obs.len();
             }
-            pins += view.pin_cost(self.model, &posed, t);
+            pins += view.pin_cost(&posed, t);
         }
         features / count.max(1) as f64 + PIN_SCORE * pins
     }
@@ -1125,11 +1139,10 @@ const SHAPE_CONVERGED: f64 = 0.02;
 const PIN_SCORE: f64 = 10.0;
 
 /// The posed 3D point of surface point `o`.
-fn surface_point(model: &BodyModel, posed: &[[f32; 3]], o: &SurfaceObs) -> [f64; 3] {
-    let tri = model.triangles[o.triangle as usize];
+fn surface_point(posed: &[[f32; 3]], o: &SurfaceObs) -> [f64; 3] {
     let mut p = [0.0; 3];
     for k in 0..3 {
-        let v = posed[tri[k] as usize];
+        let v = posed[o.corners[k] as usize];
         (0..3).for_each(|c| p[c] += o.bary[k] * v[c] as f64);
     }
     p
@@ -1161,17 +1174,15 @@ fn pins_by_frame(
         if !p.image.iter().all(|v| v.is_finite()) {
             return Err(bad("the image point is not finite".into()));
         }
-        let (triangle, corner) = model
-            .triangles
-            .iter()
-            .enumerate()
-            .find_map(|(i, tri)| tri.iter().position(|&v| v == p.vertex).map(|c| (i, c)))
-            .ok_or_else(|| bad(format!("vertex {} is not on the model's surface", p.vertex)))?;
-        let mut bary = [0.0; 3];
-        bary[corner] = 1.0;
+        if !model.triangles.iter().flatten().any(|&v| v == p.vertex) {
+            return Err(bad(format!(
+                "vertex {} is not on the model's surface",
+                p.vertex
+            )));
+        }
         out[p.view as usize][t as usize].push(SurfaceObs {
-            triangle: triangle as u32,
-            bary,
+            corners: [p.vertex; 3],
+            bary: [1.0, 0.0, 0.0],
             target: p.image,
         });
     }

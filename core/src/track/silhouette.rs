@@ -21,7 +21,7 @@ impl Part {
         let mut index = vec![u32::MAX; model.vertex_count];
         let mut vertices = Vec::new();
         let mut triangles = Vec::new();
-        for t in model.triangles.iter().filter(|t| keep(t)) {
+        for t in model.fit_mesh().corners.iter().filter(|t| keep(t)) {
             triangles.push(t.map(|v| {
                 let slot = &mut index[v as usize];
                 if *slot == u32::MAX {
@@ -122,6 +122,8 @@ pub fn splits(model: &BodyModel) -> Vec<ChainSplit> {
 /// triangles cover and how many of them lie in the matte.
 pub struct ChainSearch<'a> {
     split: &'a ChainSplit,
+    /// The moved vertices the score reads.
+    moved: Vec<u32>,
     base: Pose,
     base_posed: Vec<[f32; 3]>,
     views: Vec<FixedView>,
@@ -134,11 +136,14 @@ struct FixedView {
 }
 
 impl<'a> ChainSearch<'a> {
-    /// `views`: each view's camera and matte at the searched frame.
+    /// `posed`: the vertices at `base`, of which the score reads those in `scored`
+    /// (ascending; the fitting mesh's among them); `views`: each view's camera and matte at
+    /// the searched frame.
     pub fn new<'v>(
         split: &'a ChainSplit,
         base: &Pose,
         posed: Vec<[f32; 3]>,
+        scored: &[u32],
         views: impl Iterator<Item = (&'v Camera, &'v Mask)>,
     ) -> Self {
         let views = views
@@ -157,8 +162,15 @@ impl<'a> ChainSearch<'a> {
                 }
             })
             .collect();
+        let moved = split
+            .moved_vertices
+            .iter()
+            .copied()
+            .filter(|v| scored.binary_search(v).is_ok())
+            .collect();
         ChainSearch {
             split,
+            moved,
             base: *base,
             base_posed: posed,
             views,
@@ -171,10 +183,10 @@ impl<'a> ChainSearch<'a> {
     }
 
     /// The posed vertices at `pose` (which [`ChainSearch::applies`] to): the base's, with the
-    /// moved vertices posed again (bit-identical to posing them all).
+    /// moved vertices the score reads posed again (bit-identical to posing them all, there).
     pub fn pose(&self, model: &BodyModel, rest: &RestShape, pose: &Pose) -> Vec<[f32; 3]> {
         let mut posed = self.base_posed.clone();
-        model.pose_rest_some(pose, rest, &self.split.moved_vertices, &mut posed);
+        model.pose_rest_some(pose, rest, &self.moved, &mut posed);
         posed
     }
 
@@ -203,7 +215,7 @@ mod tests {
     fn limbs_move_a_small_part_and_the_split_xor_is_exact() {
         let model = model();
         let splits = splits(model);
-        let n = model.triangles.len();
+        let n = model.fit_mesh().corners.len();
         for s in &splits {
             assert_eq!(s.moving.triangles.len() + s.fixed.triangles.len(), n);
         }
@@ -231,7 +243,9 @@ mod tests {
         model.pose_rest(&base, &rest, &mut posed);
         let matte = Mask::from_alpha(320, 240, &scene.render(0, 0).mask);
         for (c, split) in splits.iter().enumerate() {
-            let fixed = ChainSearch::new(split, &base, posed.clone(), [(cam, &matte)].into_iter());
+            let scored = &model.fit_mesh().vertices;
+            let views = [(cam, &matte)].into_iter();
+            let fixed = ChainSearch::new(split, &base, posed.clone(), scored, views);
             for k in 0..3 {
                 let mut p = base;
                 let d = Pose::dof(CHAINS[c].dofs[k % CHAINS[c].dofs.len()]).unwrap();
@@ -239,7 +253,10 @@ mod tests {
                 assert!(fixed.applies(&p));
                 let mut moved = Vec::new();
                 model.pose_rest(&p, &rest, &mut moved);
-                assert_eq!(fixed.pose(model, &rest, &p), moved);
+                let posed = fixed.pose(model, &rest, &p);
+                assert!(scored
+                    .iter()
+                    .all(|&v| posed[v as usize] == moved[v as usize]));
                 let whole = super::super::fit::coverage(model, &moved, cam);
                 let want = super::super::global::xor(whole.covered(), &matte);
                 assert_eq!(
