@@ -43,6 +43,32 @@ pub fn rasterize_view(camera: &Camera, uvz: &[[f64; 3]], triangles: &[[u32; 3]])
     )
 }
 
+/// The pixels a closed mesh's front faces cover through `camera`, for a mesh over some of the
+/// posed vertices (`vertices` lists them; `triangles` index that list).
+pub fn submesh_coverage(
+    camera: &Camera,
+    posed: &[[f32; 3]],
+    vertices: &[u32],
+    triangles: &[[u32; 3]],
+) -> Coverage {
+    let [w, h] = camera.image_size();
+    let uvz: Vec<[f64; 3]> = vertices
+        .iter()
+        .map(|&v| {
+            let p = posed[v as usize];
+            camera.project([p[0] as f64, p[1] as f64, p[2] as f64])
+        })
+        .collect();
+    coverage(
+        &uvz,
+        triangles,
+        w as usize,
+        h as usize,
+        min_depth(camera),
+        Faces::Front,
+    )
+}
+
 /// Visibility of the body with pose Φ and shape Λ through a camera.
 pub fn visibility(model: &BodyModel, pose: &Pose, shape: &[f64], camera: &Camera) -> Visibility {
     let posed = model.pose(pose, shape);

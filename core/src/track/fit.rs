@@ -110,24 +110,8 @@ pub fn model_view(model: &BodyModel, rest: &RestShape, pose: &Pose, cam: &Camera
 /// The model's silhouette at a pose (all model vertices posed), as the pixels the fitting
 /// mesh covers.
 pub fn coverage(model: &BodyModel, posed: &[[f32; 3]], cam: &Camera) -> render::Coverage {
-    let [w, h] = cam.image_size();
     let mesh = model.fit_mesh();
-    let uvz: Vec<[f64; 3]> = mesh
-        .vertices
-        .iter()
-        .map(|&v| {
-            let p = posed[v as usize];
-            cam.project([p[0] as f64, p[1] as f64, p[2] as f64])
-        })
-        .collect();
-    render::coverage(
-        &uvz,
-        &mesh.triangles,
-        w as usize,
-        h as usize,
-        render::min_depth(cam),
-        render::Faces::Front,
-    )
+    render::submesh_coverage(cam, posed, &mesh.vertices, &mesh.triangles)
 }
 
 /// d(u, v)/d(X) of a camera at a world point: 2 × 3.

@@ -37,26 +37,10 @@ impl Part {
         }
     }
 
+    /// A part of the closed mesh: its front faces cover what the part adds to the whole
+    /// model's silhouette.
     fn coverage(&self, posed: &[[f32; 3]], cam: &Camera) -> Coverage {
-        let [w, h] = cam.image_size();
-        let uvz: Vec<[f64; 3]> = self
-            .vertices
-            .iter()
-            .map(|&v| {
-                let p = posed[v as usize];
-                cam.project([p[0] as f64, p[1] as f64, p[2] as f64])
-            })
-            .collect();
-        render::coverage(
-            &uvz,
-            &self.triangles,
-            w as usize,
-            h as usize,
-            render::min_depth(cam),
-            // A part of the closed mesh: its front faces cover what the part adds to the
-            // whole model's silhouette.
-            render::Faces::Front,
-        )
+        render::submesh_coverage(cam, posed, &self.vertices, &self.triangles)
     }
 }
 
