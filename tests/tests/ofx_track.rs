@@ -425,7 +425,8 @@ fn canonical(c: &Clip, p: [f64; 2]) -> [f64; 2] {
 }
 
 /// A 12-frame 320×180 jog with noisy mattes whose automatic track starts with the legs
-/// crossed over (frames 1–5; ankles 45–57 px off).
+/// crossed over (frames 1–5: the worst joint 22–49 px off; 5–10 px of mean joint error).
+/// Seed 4 did until the fitting mesh; its track is now 5 px off at worst.
 fn jog() -> &'static Clip {
     use bodyreshape_core::synth::{motion::Motion, SynthOptions};
     static C: OnceLock<Clip> = OnceLock::new();
@@ -436,10 +437,10 @@ fn jog() -> &'static Clip {
             width: 320,
             height: 180,
             mask_noise: 1.5,
-            seed: 4,
+            seed: 3,
             ..SynthOptions::default()
         };
-        clip::views("track-jog-4", &opts).swap_remove(0)
+        clip::views("track-jog-3", &opts).swap_remove(0)
     })
 }
 
