@@ -107,8 +107,8 @@ pub fn model_view(model: &BodyModel, rest: &RestShape, pose: &Pose, cam: &Camera
     ModelView { vis, contour }
 }
 
-/// The model's silhouette at a pose (all model vertices posed), as the pixels the fitting
-/// mesh covers.
+/// The model's silhouette at a pose, as the pixels the fitting mesh covers (`posed`: model
+/// vertices posed, at least the fitting mesh's).
 pub fn coverage(model: &BodyModel, posed: &[[f32; 3]], cam: &Camera) -> render::Coverage {
     let mesh = model.fit_mesh();
     render::submesh_coverage(cam, posed, &mesh.vertices, &mesh.triangles)
@@ -384,10 +384,13 @@ fn add_view(
             }
         };
     // Model contour → matte edge: r = SDF_matte(π(P)).
-    let corners = &pts.model.fit_mesh().corners;
+    let seen = |i: usize| {
+        view.surface_at(pts.model, i)
+            .expect("a contour pixel is covered")
+    };
     for &i in view.contour.iter().step_by(s.stride) {
-        let tri = corners[view.vis.triangle(i) as usize];
-        let p = pts.surface(tri, bary_at(&view.vis, i), &mut cols);
+        let (tri, bary) = seen(i);
+        let p = pts.surface(tri, bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let (d, grad) = target.matte.sdf_at(uv[0], uv[1]);
         if d.abs() > s.max_distance {
@@ -404,8 +407,8 @@ fn add_view(
         let Some(j) = nearest.get(i, s.max_distance) else {
             continue;
         };
-        let tri = corners[view.vis.triangle(j) as usize];
-        let p = pts.surface(tri, bary_at(&view.vis, j), &mut cols);
+        let (tri, bary) = seen(j);
+        let p = pts.surface(tri, bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
         for axis in 0..2 {

@@ -460,7 +460,7 @@ impl Clip<'_> {
         let search = search.filter(|s| s.applies(pose));
         let posed = match search {
             Some(s) => s.pose(self.model, rest, pose),
-            None => self.pose_scored(rest, pose, t),
+            None => self.pose_scored(rest, pose, &self.scored_vertices(t)),
         };
         self.views
             .iter()
@@ -489,12 +489,16 @@ impl Clip<'_> {
         all.into()
     }
 
-    /// The posed vertices the global score at frame t reads ([`Clip::scored_vertices`]);
-    /// the others are left at the origin.
-    fn pose_scored(&self, rest: &crate::model::RestShape, pose: &Pose, t: usize) -> Vec<[f32; 3]> {
+    /// The model's vertices posed where the score reads them (`scored`, as
+    /// [`Clip::scored_vertices`] gives them); the others are left at the origin.
+    fn pose_scored(
+        &self,
+        rest: &crate::model::RestShape,
+        pose: &Pose,
+        scored: &[u32],
+    ) -> Vec<[f32; 3]> {
         let mut posed = vec![[0.0; 3]; self.model.vertex_count];
-        self.model
-            .pose_rest_some(pose, rest, &self.scored_vertices(t), &mut posed);
+        self.model.pose_rest_some(pose, rest, scored, &mut posed);
         posed
     }
 
@@ -622,9 +626,9 @@ impl Clip<'_> {
             // Limbs that stay wrong get a particle search; a limb pair is always tested for
             // a crossing-over swap.
             let (p, x) = if *e > self.opts.chain_threshold {
-                let posed = self.pose_scored(&rest, &pose, t);
-                let views = self.views.iter().map(|v| (&v.cam, &v.mattes[t]));
                 let scored = self.scored_vertices(t);
+                let posed = self.pose_scored(&rest, &pose, &scored);
+                let views = self.views.iter().map(|v| (&v.cam, &v.mattes[t]));
                 let search =
                     silhouette::ChainSearch::new(&self.splits[c], &pose, posed, &scored, views);
                 let score = |p: &Pose| self.global_score(&rest, p, t, &obs, Some(&search));
