@@ -383,7 +383,7 @@ fn add_view(
                 *r = weight * (a[0] * c[0] + a[1] * c[1] + a[2] * c[2]);
             }
         };
-    // Model contour → matte edge: r = SDF_matte(π(P)).
+    // Model contour → matte contour: r = SDF_matte(π(P)) − contour_sdf.
     let seen = |i: usize| {
         view.surface_at(pts.model, i)
             .expect("a contour pixel is covered")
@@ -393,6 +393,7 @@ fn add_view(
         let p = pts.surface(tri, bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let (d, grad) = target.matte.sdf_at(uv[0], uv[1]);
+        let d = d - contour_sdf(cam);
         if d.abs() > s.max_distance {
             continue;
         }
@@ -440,6 +441,22 @@ fn add_view(
             project_row(&mut row, p, &cols, grad, s.w_pin);
             ne.add(s.w_pin * (uv[axis] - f.target[axis]), &row);
         }
+    }
+}
+
+/// The matte's signed distance that a model contour point is matched to. The point is the
+/// centre of one of the model's contour pixels, and the matte's own contour pixel centres lie
+/// at −½ (its distance is 0 on the boundary between pixel centres): matched to 0, the fit
+/// came out about ¼ px too wide all round (monocular walk seed 1: per frame 496 px only the
+/// tracked model covered against 226 only the true one; matched to −½, 392 against 295).
+/// Taken for one view only: with calibrated views the silhouettes fitted better too, but the
+/// 3D joint error rose (4-view walk and jog seed 1: 1.04 → 1.16 cm and 1.44 → 1.53 cm; the
+/// tests' 12-frame 4-view jog at the weaker smoothness prior 2.65 cm, against 2.98 cm at the
+/// monocular one, where it had been under 0.8× that).
+fn contour_sdf(cam: &Camera) -> f64 {
+    match cam {
+        Camera::ScaledOrthographic { .. } => -0.5,
+        Camera::Perspective { .. } => 0.0,
     }
 }
 

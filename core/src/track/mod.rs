@@ -1053,7 +1053,11 @@ impl Clip<'_> {
     /// The keyframes start from settled poses, so each is refitted in as few iterations as
     /// settling takes (with 12 the accuracy was the same).
     /// On 21 synthetic monocular clips (seeds 8–14) four rounds took the mean joint error
-    /// from 1.54 to 1.31 % of the height, lower in 20 clips and level in one.
+    /// from 1.54 to 1.31 % of the height, lower in 20 clips and level in one. The shape was
+    /// still moving towards the truth after 20 rounds; on 42 clips (seeds 1–14) 4 → 10 rounds
+    /// took the joint error 1.259 → 1.164 % and the IoU against the true silhouette
+    /// 0.9268 → 0.9310, but the time per frame 1.4–1.6× (`bench track`), over issue 5's
+    /// budget on a slow machine; so 4 stays the default.
     fn refine_shape(
         &self,
         mut shape: Vec<f64>,

@@ -8,7 +8,9 @@
 //! trajectories run backward), with relabelling.
 
 use super::{relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
+use crate::model::Pose;
 use crate::track::mask::Mask;
+use nalgebra::{Rotation3, Vector3};
 use std::time::Instant;
 
 /// A frame is bad when its XOR exceeds the clip's median by this share of its matte area.
@@ -20,6 +22,8 @@ const GAP: usize = 2;
 const BEYOND: usize = 4;
 /// XOR gain (share of the matte area, per frame replaced) the backward run needs.
 const GAIN: f64 = 0.01;
+/// A root turn between neighbouring frames that no motion makes (radians): a jump.
+const JUMP: f64 = std::f64::consts::FRAC_PI_4;
 
 impl Clip<'_> {
     /// Track `fits` (a pass over this one-view clip) with its bad stretches repaired by
@@ -106,6 +110,16 @@ impl Clip<'_> {
             if j == start {
                 continue;
             }
+            // Continuity: a kept frame whose root is turned far from the first replaced
+            // frame's is replaced too where the backward run fits it no worse than by the gain
+            // (a walk's first frame fitted facing 90° off, its XOR a little below the
+            // backward run's).
+            while j > low
+                && root_angle(&fits[j - 1].pose, &run[r(j)].pose) > JUMP
+                && run_xor[j - 1 - low] <= xor[j - 1] + GAIN * area(j - 1)
+            {
+                j -= 1;
+            }
             for t in j..start {
                 fits[t] = run[r(t)].clone();
                 xor[t] = run_xor[t - low];
@@ -123,6 +137,12 @@ impl Clip<'_> {
         timings.repair += t0.elapsed().as_secs_f64();
         Ok(fits)
     }
+}
+
+/// The angle (radians) between the root rotations of two poses.
+fn root_angle(a: &Pose, b: &Pose) -> f64 {
+    let root = |p: &Pose| Rotation3::new(Vector3::new(p.0[3], p.0[4], p.0[5]));
+    root(a).angle_to(&root(b))
 }
 
 /// The stretches (first and last frame) of frames whose score `xor` exceeds the median share
@@ -146,7 +166,6 @@ fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
 mod tests {
     use super::super::{fit, testing};
     use super::*;
-    use crate::model::Pose;
 
     /// A walk (1.5 px matte noise) whose first frames were fitted from a start turned 90° away
     /// (as a first fit can be): the repair tracks them again backward from the good frame
