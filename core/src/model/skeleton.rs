@@ -227,6 +227,11 @@ impl Pose {
         p
     }
 
+    /// The root's rotation (its DOFs are a rotation vector).
+    pub fn root_rotation(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_scaled_axis(Vector3::new(self.0[3], self.0[4], self.0[5]))
+    }
+
     pub fn within_limits(&self) -> bool {
         self.0
             .iter()
@@ -269,8 +274,7 @@ fn local_rotations(
             DofKind::RootRotation(_) | DofKind::RootTranslation(_) => {}
         }
     }
-    let r = pose.0;
-    rot[joint::PELVIS] = UnitQuaternion::from_scaled_axis(Vector3::new(r[3], r[4], r[5]));
+    rot[joint::PELVIS] = pose.root_rotation();
     for (j, e) in euler.iter().enumerate() {
         if e.iter().any(|a| *a != 0.0) {
             rot[j] = UnitQuaternion::from_rotation_matrix(

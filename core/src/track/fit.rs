@@ -388,12 +388,13 @@ fn add_view(
         view.surface_at(pts.model, i)
             .expect("a contour pixel is covered")
     };
+    let matched = contour_sdf(cam);
     for &i in view.contour.iter().step_by(s.stride) {
         let (tri, bary) = seen(i);
         let p = pts.surface(tri, bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let (d, grad) = target.matte.sdf_at(uv[0], uv[1]);
-        let d = d - contour_sdf(cam);
+        let d = d - matched;
         if d.abs() > s.max_distance {
             continue;
         }

@@ -219,9 +219,8 @@ pub fn apply_step(pose: &Pose, step: &[f64]) -> Pose {
     for (v, s) in p.0.iter_mut().zip(step) {
         *v += s;
     }
-    let r = UnitQuaternion::from_scaled_axis(V3::new(pose.0[3], pose.0[4], pose.0[5]));
     let d = UnitQuaternion::from_scaled_axis(V3::new(step[3], step[4], step[5]));
-    let c = (d * r).scaled_axis();
+    let c = (d * pose.root_rotation()).scaled_axis();
     p.0[3] = c.x;
     p.0[4] = c.y;
     p.0[5] = c.z;
@@ -237,8 +236,7 @@ pub fn predict(a: &Pose, b: &Pose, damping: f64) -> Pose {
         let k = if d < 3 { 1.0 } else { damping };
         p.0[d] += k * (b.0[d] - a.0[d]);
     }
-    let ra = UnitQuaternion::from_scaled_axis(V3::new(a.0[3], a.0[4], a.0[5]));
-    let rb = UnitQuaternion::from_scaled_axis(V3::new(b.0[3], b.0[4], b.0[5]));
+    let (ra, rb) = (a.root_rotation(), b.root_rotation());
     let c = (rb * ra.inverse() * rb).scaled_axis();
     p.0[3] = c.x;
     p.0[4] = c.y;

@@ -8,9 +8,7 @@
 //! trajectories run backward), with relabelling.
 
 use super::{relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
-use crate::model::Pose;
 use crate::track::mask::Mask;
-use nalgebra::{Rotation3, Vector3};
 use std::time::Instant;
 
 /// A frame is bad when its XOR exceeds the clip's median by this share of its matte area.
@@ -115,7 +113,11 @@ impl Clip<'_> {
             // (a walk's first frame fitted facing 90° off, its XOR a little below the
             // backward run's).
             while j > low
-                && root_angle(&fits[j - 1].pose, &run[r(j)].pose) > JUMP
+                && fits[j - 1]
+                    .pose
+                    .root_rotation()
+                    .angle_to(&run[r(j)].pose.root_rotation())
+                    > JUMP
                 && run_xor[j - 1 - low] <= xor[j - 1] + GAIN * area(j - 1)
             {
                 j -= 1;
@@ -139,12 +141,6 @@ impl Clip<'_> {
     }
 }
 
-/// The angle (radians) between the root rotations of two poses.
-fn root_angle(a: &Pose, b: &Pose) -> f64 {
-    let root = |p: &Pose| Rotation3::new(Vector3::new(p.0[3], p.0[4], p.0[5]));
-    root(a).angle_to(&root(b))
-}
-
 /// The stretches (first and last frame) of frames whose score `xor` exceeds the median share
 /// of the matte `area` by [`BAD`], joined across gaps of up to [`GAP`] frames.
 fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
@@ -166,6 +162,7 @@ fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
 mod tests {
     use super::super::{fit, testing};
     use super::*;
+    use crate::model::Pose;
 
     /// A walk (1.5 px matte noise) whose first frames were fitted from a start turned 90° away
     /// (as a first fit can be): the repair tracks them again backward from the good frame
