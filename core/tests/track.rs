@@ -434,8 +434,11 @@ fn several_views_follow_a_jog_with_a_weaker_smoothness_prior() {
 
 /// The arm prior: an arm in front of or behind the torso is hardly seen by one view's
 /// silhouette, and without the prior the fit folds it out of sight (the upper arm raised, the
-/// elbow fully bent). A 16-frame 320×180 monocular jog (seed 1, 1.5 px of matte noise) with and
-/// without it: the elbows' mean 2D error against the truth.
+/// elbow fully bent). A 16-frame 320×180 monocular jog (seed 6, whose far arm folded away
+/// first; 1.5 px of matte noise) with and without it: the elbows' mean 2D error against the
+/// truth (measured 22.1 → 2.3 px). Seed 1 folded it too until the matte contour's tangential
+/// weight (`FitSettings::w_tangent`); now
+/// 8.7 → 4.6 px.
 #[test]
 fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
     use bodyreshape_core::model::skeleton::joint::{L_ELBOW, R_ELBOW};
@@ -447,6 +450,7 @@ fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
         width: 320,
         height: 180,
         mask_noise: 1.5,
+        seed: 6,
         ..Default::default()
     };
     let scene = Scene::new(model(), &opts).unwrap();

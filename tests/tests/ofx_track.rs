@@ -424,9 +424,11 @@ fn canonical(c: &Clip, p: [f64; 2]) -> [f64; 2] {
     [p[0], c.height as f64 - p[1]]
 }
 
-/// A 12-frame 320×180 jog with noisy mattes whose automatic track starts with the legs
-/// crossed over (frames 1–5: the worst joint 22–49 px off; 5–10 px of mean joint error).
-/// Seed 4 did until the fitting mesh; its track is now 5 px off at worst.
+/// A 12-frame 320×180 jog with noisy mattes whose automatic track starts with a leg wrong
+/// (frame 1: 9.6 px of mean joint error, where the pins take it to 2.2 px). Seed 4 did until
+/// the fitting mesh, seed 3 until the matte contour's tangential weight
+/// (`FitSettings::w_tangent`): their tracks are
+/// now 5 and 3.7 px off at worst.
 fn jog() -> &'static Clip {
     use bodyreshape_core::synth::{motion::Motion, SynthOptions};
     static C: OnceLock<Clip> = OnceLock::new();
@@ -437,10 +439,10 @@ fn jog() -> &'static Clip {
             width: 320,
             height: 180,
             mask_noise: 1.5,
-            seed: 3,
+            seed: 8,
             ..SynthOptions::default()
         };
-        clip::views("track-jog-3", &opts).swap_remove(0)
+        clip::views("track-jog-8", &opts).swap_remove(0)
     })
 }
 

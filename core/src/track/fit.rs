@@ -29,6 +29,15 @@ pub struct FitSettings {
     /// Use every n-th contour pixel.
     pub stride: usize,
     pub w_silhouette: f64,
+    /// Weight, relative to the normal part, of the tangential part of a matte contour pixel's
+    /// offset to its nearest model contour point. Which model point is nearest shifts along
+    /// the contour from step to step, so at full weight that part holds the contour from
+    /// sliding along itself, as point-to-point ICP does, and the shape and pose converged
+    /// slowly; with none, the ends of the limbs lost their pull along the limb. On 42
+    /// synthetic monocular clips (walk, jog and turn, seeds 1–14) mean joint error and IoU
+    /// against the true silhouette at 1 / 0.7 / 0.5 / 0.3 / 0: 1.259 % 0.927, 1.161 % 0.929,
+    /// 1.081 % 0.933, 1.109 % 0.932, 2.016 % 0.925.
+    pub w_tangent: f64,
     pub w_feature: f64,
     /// Weight of a user pin's image residual (not robust: the user is right).
     pub w_pin: f64,
@@ -56,6 +65,7 @@ impl Default for FitSettings {
             iterations: 12,
             stride: 2,
             w_silhouette: 1.0,
+            w_tangent: 0.5,
             w_feature: 0.5,
             w_pin: 5.0,
             w_smooth: 1.0,
@@ -403,7 +413,9 @@ fn add_view(
         ne.sil_sq += d * d;
         ne.sil_n += 1;
     }
-    // Matte contour → nearest model contour point: r = π(P) − pixel, both coordinates.
+    // Matte contour → nearest model contour point: r = π(P) − pixel, along the matte's
+    // normal at the pixel, and along its tangent at `w_tangent` of the weight (both image
+    // axes at full weight where the normal vanishes).
     let nearest = NearestContour::new(&view.contour, w);
     for &i in target.contour.iter().step_by(s.stride) {
         let Some(j) = nearest.get(i, s.max_distance) else {
@@ -413,14 +425,18 @@ fn add_view(
         let p = pts.surface(tri, bary, &mut cols);
         let uv = cam.project([p.x, p.y, p.z]);
         let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
-        for axis in 0..2 {
-            let grad = if axis == 0 { [1.0, 0.0] } else { [0.0, 1.0] };
-            project_row(&mut row, p, &cols, grad, s.w_silhouette);
-            let r = uv[axis] - px[axis];
-            ne.add(s.w_silhouette * r, &row);
-            ne.sil_sq += r * r;
-            ne.sil_n += 1;
+        let r = [uv[0] - px[0], uv[1] - px[1]];
+        let (n, tangent) = match target.matte.normal(i) {
+            Some(n) => (n, s.w_tangent),
+            None => ([1.0, 0.0], 1.0),
+        };
+        for (axis, weight) in [(n, 1.0), ([-n[1], n[0]], tangent)] {
+            let weight = weight * s.w_silhouette;
+            project_row(&mut row, p, &cols, axis, weight);
+            ne.add(weight * (axis[0] * r[0] + axis[1] * r[1]), &row);
         }
+        ne.sil_sq += r[0] * r[0] + r[1] * r[1];
+        ne.sil_n += 2;
     }
     // Features: the surface point under a feature at t−1 follows it (Cauchy-weighted).
     for f in target.features {

@@ -197,6 +197,29 @@ impl Mask {
         (val + out, [gx, gy])
     }
 
+    /// The unit outward normal of the matte's edge at pixel i: the signed distance's gradient
+    /// by Sobel differences (central, averaged over three rows or columns), `None` where it
+    /// vanishes.
+    pub fn normal(&self, i: usize) -> Option<[f64; 2]> {
+        let (w, h) = (self.width, self.height);
+        let (x, y) = (i % w, i / w);
+        let s = |dx: isize, dy: isize| {
+            let xx = (x as isize + dx).clamp(0, w as isize - 1) as usize;
+            let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
+            self.sdf[yy * w + xx] as f64
+        };
+        let gx: f64 = [(-1, 1.0), (0, 2.0), (1, 1.0)]
+            .iter()
+            .map(|&(d, k)| k * (s(1, d) - s(-1, d)))
+            .sum();
+        let gy: f64 = [(-1, 1.0), (0, 2.0), (1, 1.0)]
+            .iter()
+            .map(|&(d, k)| k * (s(d, 1) - s(d, -1)))
+            .sum();
+        let n = gx.hypot(gy);
+        (n > 1e-9).then(|| [gx / n, gy / n])
+    }
+
     /// Inside pixels with an outside 4-neighbour (or on the image border).
     pub fn contour(&self) -> Vec<usize> {
         contour(self.width, self.height, |i| self.inside[i])
@@ -206,6 +229,34 @@ impl Mask {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// On a disc's edge the normal points away from the centre, to within the steps of the
+    /// pixel edge (measured: 7.1° on average, 12.9° at worst).
+    #[test]
+    fn normals_point_out_of_a_disc() {
+        let (w, h, c, r) = (64, 64, [31.5, 29.5], 20.0);
+        let inside = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                (x - c[0]).hypot(y - c[1]) <= r
+            })
+            .collect();
+        let m = Mask::from_inside(w, h, inside);
+        let (mut worst, mut sum, mut n) = (0f64, 0.0, 0);
+        for i in m.contour() {
+            let d = m.normal(i).expect("a normal on the edge");
+            let (x, y) = ((i % w) as f64 + 0.5 - c[0], (i / w) as f64 + 0.5 - c[1]);
+            let angle = ((d[0] * x + d[1] * y) / x.hypot(y)).clamp(-1.0, 1.0).acos();
+            (worst, sum, n) = (worst.max(angle), sum + angle, n + 1);
+        }
+        let (worst, mean) = (worst.to_degrees(), (sum / n as f64).to_degrees());
+        println!("normals off the radius: mean {mean:.1}°, worst {worst:.1}°");
+        assert!(
+            mean < 10.0 && worst < 15.0,
+            "mean {mean:.1}°, worst {worst:.1}°"
+        );
+        assert_eq!(Mask::full(8, 8).normal(27), None, "no edge, no normal");
+    }
 
     #[test]
     fn feature_transform_matches_brute_force() {
