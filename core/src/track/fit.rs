@@ -1,6 +1,7 @@
 //! One frame's fit (paper Eq. 1–2): Levenberg-Marquardt over the pose (and optionally the
 //! shape) on the silhouette term — model contour → matte edge through the matte's signed
-//! distance, and matte contour → nearest model contour point — plus the feature term (a surface
+//! distance, and matte contour → nearest model contour point (its offset along the matte's
+//! normal, and at a lower weight along its tangent) — plus the feature term (a surface
 //! point seen under a feature at t−1 must project onto the feature at t) and priors (temporal
 //! smoothness, shape Mahalanobis prior; joint limits by projection). Correspondences are
 //! re-established after every accepted step (ICP style).
@@ -36,7 +37,9 @@ pub struct FitSettings {
     /// slowly; with none, the ends of the limbs lost their pull along the limb. On 42
     /// synthetic monocular clips (walk, jog and turn, seeds 1–14) mean joint error and IoU
     /// against the true silhouette at 1 / 0.7 / 0.5 / 0.3 / 0: 1.259 % 0.927, 1.161 % 0.929,
-    /// 1.081 % 0.933, 1.109 % 0.932, 2.016 % 0.925.
+    /// 1.081 % 0.933, 1.109 % 0.932, 2.016 % 0.925; on 21 clips not used to choose it (seeds
+    /// 15–21) at 1 / 0.6 / 0.5 / 0.4: 1.830 % 0.932, 1.503 % 0.934, 1.221 % 0.939,
+    /// 1.134 % 0.935.
     pub w_tangent: f64,
     pub w_feature: f64,
     /// Weight of a user pin's image residual (not robust: the user is right).

@@ -1,6 +1,7 @@
 //! Mattes as the tracker sees them: inside/outside, the signed distance to the matte's edge
 //! (exact Euclidean distance transform, Felzenszwalb & Huttenlocher 2012) for the silhouette
-//! term, and nearest-point lookups for correspondences in the other direction.
+//! term, and nearest-point lookups and edge normals for correspondences in the other
+//! direction.
 
 /// Value standing in for "no seed" in the 1-D transform.
 const FAR: f64 = 1e20;
