@@ -437,8 +437,7 @@ fn several_views_follow_a_jog_with_a_weaker_smoothness_prior() {
 /// elbow fully bent). A 16-frame 320×180 monocular jog (seed 6, whose far arm folded away
 /// first; 1.5 px of matte noise) with and without it: the elbows' mean 2D error against the
 /// truth (measured 22.1 → 2.3 px). Seed 1 folded it too until the matte contour's tangential
-/// weight (`FitSettings::w_tangent`); now
-/// 8.7 → 4.6 px.
+/// weight (`FitSettings::w_tangent`); now 8.7 → 4.6 px.
 #[test]
 fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
     use bodyreshape_core::model::skeleton::joint::{L_ELBOW, R_ELBOW};

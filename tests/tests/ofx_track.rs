@@ -427,8 +427,7 @@ fn canonical(c: &Clip, p: [f64; 2]) -> [f64; 2] {
 /// A 12-frame 320×180 jog with noisy mattes whose automatic track starts with a leg wrong
 /// (frame 1: 9.6 px of mean joint error, where the pins take it to 2.2 px). Seed 4 did until
 /// the fitting mesh, seed 3 until the matte contour's tangential weight
-/// (`FitSettings::w_tangent`): their tracks are
-/// now 5 and 3.7 px off at worst.
+/// (`FitSettings::w_tangent`): their tracks are now 5 and 3.7 px off at worst.
 fn jog() -> &'static Clip {
     use bodyreshape_core::synth::{motion::Motion, SynthOptions};
     static C: OnceLock<Clip> = OnceLock::new();

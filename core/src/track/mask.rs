@@ -209,14 +209,9 @@ impl Mask {
             let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
             self.sdf[yy * w + xx] as f64
         };
-        let gx: f64 = [(-1, 1.0), (0, 2.0), (1, 1.0)]
-            .iter()
-            .map(|&(d, k)| k * (s(1, d) - s(-1, d)))
-            .sum();
-        let gy: f64 = [(-1, 1.0), (0, 2.0), (1, 1.0)]
-            .iter()
-            .map(|&(d, k)| k * (s(d, 1) - s(d, -1)))
-            .sum();
+        let taps = [(-1, 1.0), (0, 2.0), (1, 1.0)];
+        let gx: f64 = taps.iter().map(|&(d, k)| k * (s(1, d) - s(-1, d))).sum();
+        let gy: f64 = taps.iter().map(|&(d, k)| k * (s(d, 1) - s(d, -1))).sum();
         let n = gx.hypot(gy);
         (n > 1e-9).then(|| [gx / n, gy / n])
     }

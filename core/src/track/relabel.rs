@@ -216,24 +216,6 @@ mod tests {
             .swap_pairs(t, &scene.shape, &rest, &targets, &fitted.pose)
             .expect("a pair relabelled");
         let after = error(&relabelled.pose);
-        {
-            let got = model.pose(&relabelled.pose, &scene.shape).joints;
-            let cr = model.pose(&fitted.pose, &scene.shape).joints;
-            let want = model.pose(&truth, &scene.shape).joints;
-            for j in 0..got.len() {
-                let (a, b, c) = (
-                    cam.project(got[j]),
-                    cam.project(want[j]),
-                    cam.project(cr[j]),
-                );
-                println!(
-                    "DIAG {} {:.2} crossed {:.2}",
-                    crate::model::skeleton::JOINT_NAMES[j],
-                    (a[0] - b[0]).hypot(a[1] - b[1]),
-                    (c[0] - b[0]).hypot(c[1] - b[1])
-                );
-            }
-        }
         println!(
             "frame {t}: crossed over {before:.2} px, relabelled {after:.2} px, pairs {pairs:?}"
         );
