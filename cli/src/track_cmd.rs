@@ -35,7 +35,8 @@ pub struct TrackArgs {
     /// Frame rate recorded in the track file.
     #[arg(long, default_value_t = 25.0)]
     fps: f64,
-    /// Temporal smoothing of the pose, σ in frames of a zero-phase Gaussian (0 = off).
+    /// Temporal smoothing of the pose, σ in frames of a zero-phase Gaussian-weighted local
+    /// quadratic fit (0 = off).
     #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
     smooth: f64,
     /// Weight of the settling pass, which refits the whole track against the images with a
@@ -401,7 +402,7 @@ pub struct SmoothArgs {
     /// Track file to smooth.
     #[arg(long)]
     track: PathBuf,
-    /// σ of the zero-phase Gaussian, in frames.
+    /// σ of the zero-phase Gaussian-weighted local quadratic fit, in frames.
     #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
     sigma: f64,
     /// Body model file (default: the embedded model).

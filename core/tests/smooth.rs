@@ -7,7 +7,7 @@ mod common;
 use bodyreshape_core::eval::jitter;
 use bodyreshape_core::model::{Pose, DOFS, JOINT_COUNT};
 use bodyreshape_core::synth::{Scene, SynthOptions};
-use bodyreshape_core::track::smooth::{smooth_run, smooth_track};
+use bodyreshape_core::track::smooth::{smooth_run, smooth_track, DEFAULT_SMOOTHING};
 use bodyreshape_core::trackfile::Track;
 use common::model;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -19,34 +19,67 @@ fn root_quat(p: &Pose) -> UnitQuaternion<f64> {
 }
 
 #[test]
-fn linear_motion_and_a_full_turn_pass_unchanged() {
+fn constant_acceleration_and_a_full_turn_pass_unchanged() {
+    let k = Pose::dof("l_knee").unwrap();
     let poses: Vec<Pose> = (0..30)
         .map(|t| {
             let mut p = Pose::standing();
             let t = t as f64;
-            p.0[0] = 0.05 * t; // walking along x
+            p.0[0] = 0.05 * t + 0.002 * t * t; // walking along x, speeding up
             p.0[4] = -3.0 + 0.25 * t; // a steady turn about y, through ±π
-            p.0[Pose::dof("l_knee").unwrap()] = 0.2 + 0.01 * t;
+            p.0[k] = 0.2 + 0.01 * t + 0.0005 * t * t;
             p
         })
         .collect();
-    let out = smooth_run(&poses, 2.0);
+    let out = smooth_run(&poses, DEFAULT_SMOOTHING);
     for (a, b) in poses.iter().zip(&out) {
-        assert!((a.0[0] - b.0[0]).abs() < 1e-12);
-        let k = Pose::dof("l_knee").unwrap();
-        assert!((a.0[k] - b.0[k]).abs() < 1e-12);
+        assert!((a.0[0] - b.0[0]).abs() < 1e-9, "{} vs {}", a.0[0], b.0[0]);
+        assert!((a.0[k] - b.0[k]).abs() < 1e-9, "{} vs {}", a.0[k], b.0[k]);
         let angle = root_quat(a).angle_to(&root_quat(b));
         assert!(angle < 1e-3, "root rotation off by {angle} rad");
         // The track keeps its own unwrapped angle.
         assert!((a.0[4] - b.0[4]).abs() < 1e-3, "{} vs {}", a.0[4], b.0[4]);
     }
+    // A σ far below a frame leaves every frame as it is.
+    for (a, b) in poses.iter().zip(&smooth_run(&poses, 0.05)) {
+        assert!((a.0[k] - b.0[k]).abs() < 1e-9, "{} vs {}", a.0[k], b.0[k]);
+    }
+}
+
+#[test]
+fn a_gait_swing_keeps_its_amplitude_and_loses_its_noise() {
+    // A hip swinging ±0.35 rad with a 16-frame period (a brisk walk at 25 fps) under
+    // alternating ±0.03 rad fitting noise. The local quadratic keeps the swing (a local line
+    // at σ = 1, the filter before, kept 92.6 % of it) and removes the noise, at the ends too.
+    let h = Pose::dof("l_hip.x").unwrap();
+    let swing = |t: usize| 0.35 * (std::f64::consts::TAU * t as f64 / 16.0).sin();
+    let poses: Vec<Pose> = (0..48)
+        .map(|t| {
+            let mut p = Pose::standing();
+            p.0[h] = swing(t) + if t % 2 == 0 { 0.03 } else { -0.03 };
+            p
+        })
+        .collect();
+    let out = smooth_run(&poses, DEFAULT_SMOOTHING);
+    let inside = (6..42).map(|t| (out[t].0[h] - swing(t)).abs());
+    let worst_inside = inside.fold(0.0, f64::max);
+    let worst_end = [0, 1, 2, 45, 46, 47]
+        .map(|t| (out[t].0[h] - swing(t)).abs())
+        .into_iter()
+        .fold(0.0, f64::max);
+    println!("worst error inside {worst_inside:.4} rad, at the ends {worst_end:.4} rad");
+    // Measured 0.0079 rad inside (2.25 % of the swing lost at its peaks, the noise all but
+    // gone) and 0.0197 rad at the ends.
+    assert!(worst_inside < 0.01, "inside: off by {worst_inside} rad");
+    assert!(worst_end < 0.025, "at the ends: off by {worst_end} rad");
 }
 
 #[test]
 fn the_end_frames_are_smoothed_too() {
     // A still knee with alternating ±0.05 rad fitting noise: the one-sided fits at the ends
-    // (a slope term keeps them unbiased) remove at least half of it there (the previous
-    // filter kept the end frames as they were) and nearly all of it inside.
+    // (their slope and curvature terms keep them unbiased) remove a third of it at the last
+    // frame, nearly all from the one before inwards (a filter before kept the end frames as
+    // they were). Measured: 0.0325 rad at the last frame, 0.0062 at the one before.
     let k = Pose::dof("l_knee").unwrap();
     let poses: Vec<Pose> = (0..20)
         .map(|t| {
@@ -56,13 +89,7 @@ fn the_end_frames_are_smoothed_too() {
         })
         .collect();
     let out = smooth_run(&poses, 2.0);
-    for (t, max) in [
-        (0, 0.025),
-        (1, 0.025),
-        (10, 0.001),
-        (18, 0.025),
-        (19, 0.025),
-    ] {
+    for (t, max) in [(0, 0.035), (1, 0.01), (10, 0.001), (18, 0.01), (19, 0.035)] {
         let e = (out[t].0[k] - 0.3).abs();
         assert!(e < max, "frame {t}: off by {e} rad (noise 0.05)");
     }
@@ -93,7 +120,7 @@ fn smoothing_removes_fitting_jitter_without_raising_the_joint_error() {
         }
     }
     let mut smoothed = noisy.clone();
-    smooth_track(&mut smoothed, 1.5);
+    smooth_track(&mut smoothed, DEFAULT_SMOOTHING);
     let joint = |t: &Track| {
         let cam = &t.views[0];
         let mut sum = 0.0;

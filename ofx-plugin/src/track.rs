@@ -206,8 +206,9 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
     ofx::DoubleParam {
         name: SMOOTHING,
         label: "Smoothing",
-        hint: "Temporal smoothing of the tracked pose, in frames (the σ of a zero-phase Gaussian \
-filter), so the reshape does not jitter with per-frame fitting noise. 0 is off.",
+        hint: "Temporal smoothing of the tracked pose, in frames (the σ of a zero-phase Gaussian-\
+weighted local quadratic fit), so the reshape does not jitter with per-frame fitting noise. 0 is \
+off.",
         default: DEFAULT_SMOOTHING,
         range: (0.0, 10.0),
         display: (0.0, 4.0),

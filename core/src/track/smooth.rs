@@ -1,21 +1,26 @@
 //! Temporal smoothing of a pose track, so the warp does not jitter with per-frame fitting noise:
 //! a zero-phase Gaussian filter over each run of consecutive tracked frames.
 //!
-//! Each frame's value is a Gaussian-weighted local linear fit over ±3σ frames ([`kernel`]): a
-//! Gaussian average inside the run, a one-sided fit with a slope at its ends. It has no phase
-//! lag and reproduces linear motion exactly, at the ends too. The root rotation is filtered as
+//! Each frame's value is a Gaussian-weighted local quadratic fit over ±3σ frames ([`kernel`]),
+//! one-sided at the ends of the run. It has no phase lag and reproduces motion of constant
+//! acceleration exactly, at the ends too. The root rotation is filtered as
 //! rotation vectors relative to the frame's own rotation (a steady turn is linear there, and a
-//! full turn does not wrap); every other DOF (translations, Euler and hinge angles, within their
-//! convex joint ranges) is filtered component-wise. The shape Λ is constant over a track and
-//! untouched.
+//! full turn does not wrap); every other DOF (translations, Euler and hinge angles) is filtered
+//! component-wise and kept within its joint range (the quadratic's weights are not all
+//! positive). The shape Λ is constant over a track and untouched.
 
 use crate::model::skeleton::DofKind;
 use crate::model::{Pose, DOFS};
 use crate::trackfile::Track;
 use nalgebra::{UnitQuaternion, Vector3};
 
-/// Default σ (frames) of the CLI and the Body Track node.
-pub const DEFAULT_SMOOTHING: f64 = 1.0;
+/// Default σ (frames) of the CLI and the Body Track node. Against the local line at σ = 1
+/// that it replaces, on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte
+/// noise): mean joint error 1.133 → 1.106 % of the height, IoU against the true silhouette
+/// 0.908 → 0.918, error jitter 1.476 → 1.466 px; on 21 others (seeds 15–21) 1.254 → 1.234 %,
+/// 0.921 → 0.928, 1.433 → 1.418 px. σ = 1.5 fits closer (1.089 %, 0.924) but jitters more
+/// (1.511 px).
+pub const DEFAULT_SMOOTHING: f64 = 1.75;
 
 /// Smooth the poses of `track` with a Gaussian of `sigma` frames (0 leaves them as they are).
 pub fn smooth_track(track: &mut Track, sigma: f64) {
@@ -66,14 +71,18 @@ fn root_rotation() -> [usize; 3] {
     r
 }
 
-/// Weights `c` of the Gaussian-weighted local linear fit at frame `t` of a run of `n` frames:
-/// the smoothed value is Σ_s c_s p(s) over `lo..lo + c.len()`.
+/// Weights `c` of the Gaussian-weighted local quadratic fit at frame `t` of a run of `n`
+/// frames: the smoothed value is Σ_s c_s p(s) over `lo..lo + c.len()`.
 ///
-/// Weighted least squares of p(s) ≈ a + b (s − t) with w_s = exp(−(s − t)²/2σ²) over
-/// |s − t| ≤ 3σ, evaluated at t (= a): c_s = w_s (M₁₁ − M₁₀ (s − t)) / (M₀₀ M₁₁ − M₁₀²) with
-/// M_ij = Σ w (s − t)^(i+j). Inside the run the window is symmetric, M₁₀ = 0 and this is the
-/// plain Gaussian average; at the ends the window is one-sided and the slope term keeps linear
-/// motion exact, so end frames are smoothed too instead of kept as they are.
+/// Weighted least squares of p(s) ≈ a₀ + a₁ u + a₂ u² (u = s − t) with w_s = exp(−u²/2σ²)
+/// over |u| ≤ 3σ, evaluated at t (= a₀): c_s = w_s (b₀ + b₁ u + b₂ u²), where b is the first
+/// column of M⁻¹, M_ij = Σ w u^(i+j). The quadratic term keeps a motion's curvature, which
+/// a local average or a local line flattens: a gait's swing loses amplitude under those (14
+/// synthetic 48-frame jogs' IoU against the true silhouette: 0.928 unsmoothed, 0.871 with the
+/// local line at σ = 1, 0.894 with this at the default σ). At the ends the window is
+/// one-sided and the fit extrapolates, still without lag (a local line at the ends only was
+/// worse: 42 clips 1.106 → 1.138 %, error jitter 1.466 → 1.618 px). Windows of fewer than
+/// three frames fall back to a line or an average.
 fn kernel(t: usize, n: usize, sigma: f64) -> (usize, Vec<f64>) {
     let radius = (3.0 * sigma).ceil() as usize;
     let (lo, hi) = (t.saturating_sub(radius), (t + radius).min(n - 1));
@@ -84,14 +93,22 @@ fn kernel(t: usize, n: usize, sigma: f64) -> (usize, Vec<f64>) {
         })
         .collect();
     let m = |k: i32| taps.iter().map(|(u, w)| w * u.powi(k)).sum::<f64>();
-    let (m0, m1, m2) = (m(0), m(1), m(2));
-    let det = m0 * m2 - m1 * m1;
-    let c = if det > 1e-12 * m0 * m2.max(1.0) {
-        taps.iter().map(|(u, w)| w * (m2 - m1 * u) / det).collect()
-    } else {
-        // A single frame (or a degenerate window): the weighted average.
-        taps.iter().map(|(_, w)| w / m0).collect()
-    };
+    let degree = taps.len().min(3) - 1;
+    let moments = nalgebra::Matrix3::from_fn(|i, j| {
+        if i.max(j) <= degree {
+            m((i + j) as i32)
+        } else {
+            f64::from(u8::from(i == j))
+        }
+    });
+    let b = moments
+        .try_inverse()
+        .map(|inv| inv.column(0).into_owned())
+        .unwrap_or_else(|| nalgebra::Vector3::new(1.0 / m(0), 0.0, 0.0));
+    let c = taps
+        .iter()
+        .map(|(u, w)| w * (b[0] + b[1] * u + b[2] * u * u))
+        .collect();
     (lo, c)
 }
 
@@ -125,7 +142,7 @@ pub fn smooth_run(poses: &[Pose], sigma: f64) -> Vec<Pose> {
             for (c, &i) in rot.iter().enumerate() {
                 p.0[i] = v[c];
             }
-            p
+            p.clamped()
         })
         .collect()
 }
