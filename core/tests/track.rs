@@ -496,3 +496,42 @@ fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
     assert!(e_with < 0.5 * e_without, "elbows {e_without} → {e_with} px");
     assert!(j_with < j_without, "all joints {j_without} → {j_with} px");
 }
+
+/// A track must not depend on the machine's core count. Settling refits the frames of one
+/// parity in parallel batches of 8 per thread, and the last frame's anchor reads the frame two
+/// before it, of its own parity. With 34 frames and one thread that frame fell in a batch of
+/// its own, after the other was refitted, and with three threads in the same batch, before:
+/// the two tracks differed. Same-parity neighbours are now read as they were before the half
+/// sweep.
+#[test]
+fn the_track_does_not_depend_on_the_thread_count() {
+    use bodyreshape_core::synth::{Scene, SynthOptions};
+    use bodyreshape_core::track::track;
+    let opts = SynthOptions {
+        frames: 34,
+        width: 320,
+        height: 180,
+        mask_noise: 1.5,
+        ..Default::default()
+    };
+    let scene = Scene::new(model(), &opts).unwrap();
+    let (frames, mattes) = scene.tracker_inputs(0);
+    let first = scene.track().first_frame;
+    let on_threads = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let o = TrackOptions::default();
+            track(model(), &frames, &mattes, first, 25.0, &o, &|_, _, _| true)
+                .unwrap()
+                .0
+        })
+    };
+    let (one, three) = (on_threads(1), on_threads(3));
+    assert_eq!(one.shape, three.shape);
+    for (a, b) in one.frames.iter().zip(&three.frames) {
+        assert_eq!(a.pose.0, b.pose.0, "frame {}", a.frame);
+    }
+}

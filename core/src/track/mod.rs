@@ -715,7 +715,9 @@ impl Clip<'_> {
     /// An end frame is anchored at the linear extrapolation from its two inner neighbours.
     /// A sweep refits the even frames, then the odd ones: a frame's anchor and features come
     /// from its neighbours, of the other parity, so the frames of one parity are refitted in
-    /// parallel (an end frame reads its next-but-one neighbour as it was before the half sweep).
+    /// parallel. An end frame's anchor also reads its next-but-one neighbour, of its own parity,
+    /// as it was before the half sweep, whatever batch it was refitted in: the batches' size
+    /// follows the thread count, and the result must not.
     /// `rendered`: whether the fits' silhouettes are of this shape (not after it changed).
     fn settle(
         &self,
@@ -745,6 +747,9 @@ impl Clip<'_> {
             let rendered = rendered || sweep > 0;
             for parity in 0..2 {
                 let frames: Vec<usize> = (parity..n).step_by(2).collect();
+                // The poses as they were before this half sweep, for neighbours of a frame's
+                // own parity (refitted in the same half sweep).
+                let then: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
                 for run in frames.chunks(batch) {
                     if !progress("settling", done, SETTLE_SWEEPS * n) {
                         return Err(TrackerError::Aborted);
@@ -752,7 +757,7 @@ impl Clip<'_> {
                     let fits_now: &[FrameFit] = fits;
                     let refitted: Vec<fit::FitResult> = run
                         .par_iter()
-                        .map(|&t| self.settle_frame(t, shape, fits_now, rendered, &s))
+                        .map(|&t| self.settle_frame(t, shape, fits_now, &then, rendered, &s))
                         .collect();
                     for (&t, r) in run.iter().zip(refitted) {
                         fits[t] = FrameFit::new(r, std::mem::take(&mut fits[t].relabelled));
@@ -773,13 +778,22 @@ impl Clip<'_> {
         t: usize,
         shape: &[f64],
         fits: &[FrameFit],
+        then: &[Pose],
         rendered: bool,
         s: &FitSettings,
     ) -> fit::FitResult {
         let n = fits.len();
-        // The neighbours in this frame's limb labels.
-        let after = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[t + 1..=k]);
-        let before = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[k + 1..=t]);
+        // The neighbours in this frame's limb labels; those of its own parity as they were
+        // before the half sweep.
+        let pose = |k: usize| {
+            if k % 2 == t % 2 {
+                then[k]
+            } else {
+                fits[k].pose
+            }
+        };
+        let after = |k: usize| relabel::in_labels_of(&pose(k), &fits[t + 1..=k]);
+        let before = |k: usize| relabel::in_labels_of(&pose(k), &fits[k + 1..=t]);
         let anchor = match t {
             0 => kinematics::predict(&after(2), &after(1), 1.0),
             _ if t == n - 1 => kinematics::predict(&before(t - 2), &before(t - 1), 1.0),
