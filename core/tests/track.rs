@@ -335,6 +335,15 @@ fn track_clips(
         .0
 }
 
+/// One view's frames and mattes tracked monocularly with options `o`.
+fn track_monocular(frames: &[Gray], mattes: &[Mask], first_frame: i64, o: &TrackOptions) -> Track {
+    bodyreshape_core::track::track(model(), frames, mattes, first_frame, 25.0, o, &|_, _, _| {
+        true
+    })
+    .unwrap()
+    .0
+}
+
 /// The jog, rendered and tracked once for the tests that share it.
 fn four_view_jog() -> &'static FourViewJog {
     static JOG: std::sync::OnceLock<FourViewJog> = std::sync::OnceLock::new();
@@ -442,7 +451,6 @@ fn several_views_follow_a_jog_with_a_weaker_smoothness_prior() {
 fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
     use bodyreshape_core::model::skeleton::joint::{L_ELBOW, R_ELBOW};
     use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
-    use bodyreshape_core::track::track;
     let opts = SynthOptions {
         motion: Motion::Jog,
         frames: 16,
@@ -458,17 +466,7 @@ fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
     let tracked = |w_arm: f64| {
         let mut o = TrackOptions::default();
         o.fit.w_arm = w_arm;
-        track(
-            model(),
-            &frames,
-            &mattes,
-            truth.first_frame,
-            25.0,
-            &o,
-            &|_, _, _| true,
-        )
-        .unwrap()
-        .0
+        track_monocular(&frames, &mattes, truth.first_frame, &o)
     };
     // Mean 2D error (pixels) of joints `joints` over the clip.
     let error = |t: &Track, joints: &[usize]| {
@@ -506,7 +504,6 @@ fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
 #[test]
 fn the_track_does_not_depend_on_the_thread_count() {
     use bodyreshape_core::synth::{Scene, SynthOptions};
-    use bodyreshape_core::track::track;
     let opts = SynthOptions {
         frames: 34,
         width: 320,
@@ -522,12 +519,7 @@ fn the_track_does_not_depend_on_the_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| {
-            let o = TrackOptions::default();
-            track(model(), &frames, &mattes, first, 25.0, &o, &|_, _, _| true)
-                .unwrap()
-                .0
-        })
+        pool.install(|| track_monocular(&frames, &mattes, first, &TrackOptions::default()))
     };
     let (one, three) = (on_threads(1), on_threads(3));
     assert_eq!(one.shape, three.shape);

@@ -285,6 +285,23 @@ mod testing {
         Scene::new(model, &synth).unwrap()
     }
 
+    /// 2D error (pixels) of each joint of pose `p` against pose `truth` of body `shape` in
+    /// `cam`.
+    pub fn joint_errors(
+        model: &BodyModel,
+        cam: &Camera,
+        shape: &[f64],
+        p: &Pose,
+        truth: &Pose,
+    ) -> [f64; JOINT_COUNT] {
+        let got = model.pose(p, shape).joints;
+        let want = model.pose(truth, shape).joints;
+        std::array::from_fn(|j| {
+            let (a, b) = (cam.project(got[j]), cam.project(want[j]));
+            (a[0] - b[0]).hypot(a[1] - b[1])
+        })
+    }
+
     /// Mean 2D joint error (pixels) of pose `p` against pose `truth` of body `shape` in `cam`.
     pub fn joint_error(
         model: &BodyModel,
@@ -293,17 +310,8 @@ mod testing {
         p: &Pose,
         truth: &Pose,
     ) -> f64 {
-        let got = model.pose(p, shape).joints;
-        let want = model.pose(truth, shape).joints;
-        let sum: f64 = got
-            .iter()
-            .zip(&want)
-            .map(|(a, b)| {
-                let (a, b) = (cam.project(*a), cam.project(*b));
-                (a[0] - b[0]).hypot(a[1] - b[1])
-            })
-            .sum();
-        sum / JOINT_COUNT as f64
+        let e = joint_errors(model, cam, shape, p, truth);
+        e.iter().sum::<f64>() / JOINT_COUNT as f64
     }
 }
 
@@ -747,8 +755,8 @@ impl Clip<'_> {
             let rendered = rendered || sweep > 0;
             for parity in 0..2 {
                 let frames: Vec<usize> = (parity..n).step_by(2).collect();
-                // The poses as they were before this half sweep, for neighbours of a frame's
-                // own parity (refitted in the same half sweep).
+                // The poses as they were before this half sweep: the anchors read them, also
+                // of frames of this parity refitted in an earlier batch.
                 let then: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
                 for run in frames.chunks(batch) {
                     if !progress("settling", done, SETTLE_SWEEPS * n) {
@@ -783,17 +791,10 @@ impl Clip<'_> {
         s: &FitSettings,
     ) -> fit::FitResult {
         let n = fits.len();
-        // The neighbours in this frame's limb labels; those of its own parity as they were
-        // before the half sweep.
-        let pose = |k: usize| {
-            if k % 2 == t % 2 {
-                then[k]
-            } else {
-                fits[k].pose
-            }
-        };
-        let after = |k: usize| relabel::in_labels_of(&pose(k), &fits[t + 1..=k]);
-        let before = |k: usize| relabel::in_labels_of(&pose(k), &fits[k + 1..=t]);
+        // The neighbours in this frame's limb labels, as they were before the half sweep (it
+        // changes only the frames of this frame's parity).
+        let after = |k: usize| relabel::in_labels_of(&then[k], &fits[t + 1..=k]);
+        let before = |k: usize| relabel::in_labels_of(&then[k], &fits[k + 1..=t]);
         let anchor = match t {
             0 => kinematics::predict(&after(2), &after(1), 1.0),
             _ if t == n - 1 => kinematics::predict(&before(t - 2), &before(t - 1), 1.0),

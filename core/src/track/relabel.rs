@@ -228,12 +228,9 @@ mod tests {
             after < 0.2 * before,
             "relabelled: {after:.2} px of mean joint error"
         );
-        let joints = |p: &Pose| model.pose(p, &scene.shape).joints;
-        let (got, want) = (joints(&relabelled.pose), joints(&truth));
+        let e = testing::joint_errors(model, cam, &scene.shape, &relabelled.pose, &truth);
         for j in [L_ANKLE, R_ANKLE] {
-            let (a, b) = (cam.project(got[j]), cam.project(want[j]));
-            let e = (a[0] - b[0]).hypot(a[1] - b[1]);
-            assert!(e < 6.0, "relabelled: joint {j} {e:.2} px off");
+            assert!(e[j] < 6.0, "relabelled: joint {j} {:.2} px off", e[j]);
         }
     }
 }
