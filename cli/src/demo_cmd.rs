@@ -9,7 +9,6 @@ use bodyreshape_core::edit::overlay::{draw_points, SOURCE_RGB, TARGET_RGB};
 use bodyreshape_core::eval::{evaluate, TrackEval};
 use bodyreshape_core::model::Attribute;
 use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
-use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{image::Gray, mask::Mask, track, Timings, TrackOptions};
 use bodyreshape_core::trackfile::Track;
 use bodyreshape_core::warp::image::ImageViewMut;
@@ -145,8 +144,6 @@ pub fn run(a: DemoArgs) -> Result<(), String> {
         &progress,
     )
     .map_err(|e| e.to_string())?;
-    let mut fit = fit;
-    smooth_track(&mut fit, DEFAULT_SMOOTHING);
     let track_path = a.out.join("fit.track");
     fit.write(&track_path).map_err(|e| e.to_string())?;
     let track_s = t1.elapsed().as_secs_f64();

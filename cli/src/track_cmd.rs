@@ -3,7 +3,7 @@
 use bodyreshape_core::camera::read_camera_file;
 use bodyreshape_core::eval::{accuracy_3d, evaluate, jitter};
 use bodyreshape_core::track::retrack::{retrack, Direction};
-use bodyreshape_core::track::smooth::{smooth_frames, smooth_track, DEFAULT_SMOOTHING};
+use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
 use bodyreshape_core::track::{image::Gray, mask::Mask, track, track_views};
 use bodyreshape_core::track::{CalibratedView, TrackOptions};
 use bodyreshape_core::trackfile::Track;
@@ -35,8 +35,9 @@ pub struct TrackArgs {
     /// Frame rate recorded in the track file.
     #[arg(long, default_value_t = 25.0)]
     fps: f64,
-    /// Temporal smoothing of the pose, σ in frames of a zero-phase Gaussian-weighted local
-    /// quadratic fit (0 = off).
+    /// Temporal smoothing of the pose, σ in frames (0 = off): a zero-phase Gaussian-weighted
+    /// local quadratic fit, each frame refitted against its image from the filtered pose, and
+    /// the result filtered again at 4σ/7. Re-tracked frames (--retrack) are filtered only.
     #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
     smooth: f64,
     /// Weight of the settling pass, which refits the whole track against the images with a
@@ -222,10 +223,14 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         .zip(&a.masks)
         .map(|(f, m)| load_clip(f, m))
         .collect::<Result<Vec<_>, _>>()?;
+    if !(a.smooth.is_finite() && a.smooth >= 0.0) {
+        return Err(format!("--smooth {} must be ≥ 0", a.smooth));
+    }
     let opts = TrackOptions {
         keyframes: a.keyframes,
         settle: a.settle,
         shape_refinements: a.shape_refinements,
+        smoothing: a.smooth,
         relabel: !a.no_relabel,
         repair: !a.no_repair,
         turns: !a.no_turns,
@@ -267,8 +272,6 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
     }
     .map_err(|e| e.to_string())?;
     let n = clips[0].0.len();
-    let mut t = t;
-    smooth_track(&mut t, a.smooth);
     t.write(&a.out).map_err(|e| e.to_string())?;
     println!(
         "{}",
@@ -327,7 +330,7 @@ fn run_retrack(
     opts.pins = pins;
     let (i, j) = ((lo - first) as usize, (hi - first) as usize + 1);
     let t0 = std::time::Instant::now();
-    let (mut t, timings) = retrack(
+    let (t, timings) = retrack(
         model,
         &old,
         &frames[i..j],
@@ -338,7 +341,6 @@ fn run_retrack(
         &progress_line,
     )
     .map_err(|e| e.to_string())?;
-    smooth_frames(&mut t, lo..=hi, a.smooth);
     t.write(&a.out).map_err(|e| e.to_string())?;
     let n = j - i;
     println!(

@@ -527,3 +527,72 @@ fn the_track_does_not_depend_on_the_thread_count() {
         assert_eq!(a.pose.0, b.pose.0, "frame {}", a.frame);
     }
 }
+
+/// The tracker's smoothing (filter, refit against the images, filter) against the filter
+/// alone, on a noisy 24-frame 640×360 jog, whose fast swings the filter rounds off: the
+/// refit jitters less than the raw track and the filter, fits closer than the filter (joint
+/// error and IoU against the truth), and keeps the joint error within issue 6's 10 % of the
+/// raw track's.
+#[test]
+fn smoothing_refits_the_filtered_track_to_the_images() {
+    use bodyreshape_core::eval::{evaluate, jitter};
+    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+    use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
+    let m = model();
+    let opts = SynthOptions {
+        motion: Motion::Jog,
+        frames: 24,
+        mask_noise: 1.5,
+        ..Default::default()
+    };
+    let scene = Scene::new(m, &opts).unwrap();
+    let truth = scene.track();
+    let (frames, mattes) = scene.tracker_inputs(0);
+    let raw = track_monocular(
+        &frames,
+        &mattes,
+        truth.first_frame,
+        &TrackOptions {
+            smoothing: 0.0,
+            ..TrackOptions::default()
+        },
+    );
+    let mut filtered = raw.clone();
+    smooth_track(&mut filtered, DEFAULT_SMOOTHING);
+    let refitted = track_monocular(
+        &frames,
+        &mattes,
+        truth.first_frame,
+        &TrackOptions::default(),
+    );
+    let matte = |f: i64| {
+        let i = (f - truth.first_frame) as usize;
+        Some(mattes[i].inside.iter().map(|&b| 255 * b as u8).collect())
+    };
+    let measure = |t: &Track| {
+        let e = evaluate(m, t, Some(&truth), &matte, 0);
+        let j = jitter(m, t, Some(&truth), 0).error_px.unwrap();
+        (
+            e.joint_mean_pct_height.unwrap(),
+            e.mean_iou_truth.unwrap(),
+            j,
+        )
+    };
+    let [r, f, s] = [&raw, &filtered, &refitted].map(measure);
+    println!("joint error %, IoU vs truth, error jitter px: raw {r:?}, filter {f:?}, refit {s:?}");
+    assert!(
+        s.2 < r.2.min(f.2),
+        "jitter: raw {}, filter {}, refit {}",
+        r.2,
+        f.2,
+        s.2
+    );
+    assert!(s.0 <= 1.1 * r.0, "joint error {} → {}", r.0, s.0);
+    assert!(s.0 < f.0, "joint error: filter {}, refit {}", f.0, s.0);
+    assert!(
+        s.1 > f.1,
+        "IoU against the truth: filter {}, refit {}",
+        f.1,
+        s.1
+    );
+}

@@ -13,7 +13,7 @@ use crate::shared::{self, TrackCache};
 use bodyreshape_core::camera::{read_camera_file, Camera};
 use bodyreshape_core::model::BodyModel;
 use bodyreshape_core::track::retrack::Direction;
-use bodyreshape_core::track::smooth::{smooth_frames, DEFAULT_SMOOTHING};
+use bodyreshape_core::track::smooth::DEFAULT_SMOOTHING;
 use bodyreshape_core::track::{TrackOptions, TrackerError};
 use bodyreshape_core::trackfile::{Link, Pin, Track};
 use bodyreshape_core::warp::image::Sample;
@@ -206,9 +206,10 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
     ofx::DoubleParam {
         name: SMOOTHING,
         label: "Smoothing",
-        hint: "Temporal smoothing of the tracked pose, in frames (the σ of a zero-phase Gaussian-\
-weighted local quadratic fit), so the reshape does not jitter with per-frame fitting noise. 0 is \
-off.",
+        hint: "Temporal smoothing of the tracked pose, in frames, so the reshape does not jitter \
+with per-frame fitting noise: a zero-phase Gaussian-weighted local quadratic fit of this σ, each \
+frame refitted to its image from the filtered pose, then filtered again at 4σ/7 (a re-track's \
+frames are filtered only). 0 is off.",
         default: DEFAULT_SMOOTHING,
         range: (0.0, 10.0),
         display: (0.0, 4.0),
@@ -601,6 +602,7 @@ impl Instance {
             frame_rate: s.frame_rate,
             options: TrackOptions {
                 keyframes: s.keyframes,
+                smoothing: s.smoothing,
                 pins,
                 ..TrackOptions::default()
             },
@@ -618,7 +620,6 @@ impl Instance {
                 return Err(ofx::Error::Msg(tracker_error(&e, first, &names)));
             }
         };
-        smooth_frames(&mut track, first..=last, s.smoothing);
         track.links = links;
         track
             .write(&s.path)

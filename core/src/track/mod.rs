@@ -16,6 +16,7 @@ mod repair;
 pub mod retrack;
 pub mod silhouette;
 pub mod smooth;
+mod smooth_fit;
 mod turns;
 
 use crate::camera::Camera;
@@ -60,6 +61,9 @@ pub struct TrackOptions {
     /// shape of that round is kept). Needs settling ([`TrackOptions::settle`] > 0, 3 frames
     /// or more); not done where every view is calibrated, whose solve runs to convergence.
     pub shape_refinements: usize,
+    /// σ (frames) of the temporal smoothing of the pose (`smooth_fit`; 0: none). A re-track
+    /// ([`retrack::retrack`]) filters its frames at this σ without the refit.
+    pub smoothing: f64,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
     pub pins: Vec<Pin>,
@@ -79,6 +83,7 @@ impl Default for TrackOptions {
             turns: true,
             solve_shape: true,
             shape_refinements: 4,
+            smoothing: smooth::DEFAULT_SMOOTHING,
             pins: Vec::new(),
         }
     }
@@ -1434,6 +1439,7 @@ fn run(
     }
     clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
     let shape = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
+    clip.smooth(&shape, &mut fits, progress, &mut timings)?;
     let cams = clip.views.iter().map(|v| v.cam.clone()).collect();
     let mut track = Track::new(model.hash(), cams, shape, frame_rate);
     track.first_frame = first_frame;

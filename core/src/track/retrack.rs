@@ -2,7 +2,8 @@
 //! frames, as the user does after pinning a frame where the automatic fit went wrong: the pose
 //! at the start frame is refitted with its pins, then each following frame (in the chosen
 //! direction) is fitted from its predecessor. The shape and the camera stay the track's;
-//! frames outside keep their poses. Backward runs the forward machinery (KLT features
+//! frames outside keep their poses. The re-tracked frames are filtered
+//! ([`TrackOptions::smoothing`]), from themselves only. Backward runs the forward machinery (KLT features
 //! included) on the reversed frames; between runs both ways and blends them.
 
 use super::{
@@ -92,6 +93,7 @@ pub fn retrack(
     let last = first_frame + frames.len() as i64 - 1;
     out.first_frame = out.first_frame.min(first_frame);
     out.last_frame = out.last_frame.max(last);
+    smooth::smooth_frames(&mut out, first_frame..=last, opts.smoothing);
     Ok((out, timings))
 }
 

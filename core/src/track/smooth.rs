@@ -14,7 +14,9 @@ use crate::model::{Pose, DOFS};
 use crate::trackfile::Track;
 use nalgebra::{UnitQuaternion, Vector3};
 
-/// Default σ (frames) of the CLI and the Body Track node. Against the local line at σ = 1
+/// Default σ (frames) of the tracker's smoothing (`TrackOptions::smoothing`, which refits the
+/// frames between this filter and a lighter one: `smooth_fit`) and of `bodyreshape smooth`.
+/// As the filter alone, against the local line at σ = 1
 /// that it replaces, on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte
 /// noise): mean joint error 1.133 → 1.106 % of the height, IoU against the true silhouette
 /// 0.908 → 0.918, error jitter 1.476 → 1.466 px; on 21 others (seeds 15–21) 1.254 → 1.234 %,

@@ -35,7 +35,9 @@ fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
         "repairing" => Some((0.85, 0.04)),
         // Monocular clips only: the stretches between side views tracked from their mirror.
         "turning" => Some((0.89, 0.03)),
-        "settling" => Some((0.92, 0.08)),
+        "settling" => Some((0.92, 0.06)),
+        // The frames refitted between the two filters of the smoothing.
+        "smoothing" => Some((0.98, 0.02)),
         _ => None,
     }
 }
@@ -169,6 +171,7 @@ mod tests {
             "repairing",
             "turning",
             "settling",
+            "smoothing",
         ];
         for stage in stages {
             let (start, len) = stage_span(stage, false).unwrap();

@@ -1,0 +1,92 @@
+//! The tracker's temporal smoothing (issue 6): the filter of [`smooth`], with the frames
+//! refitted against their images in between. The settled track is filtered at σ
+//! ([`TrackOptions::smoothing`]); each frame is refitted from its filtered pose, with the
+//! smoothness prior anchored there at [`PULL`] times the frame-to-frame weight, so the fit
+//! takes back what the filter got wrong and the images support (a limb's swing the filter
+//! rounded off) but not the frame-to-frame noise the filter removed; the refitted track is
+//! filtered again, at [`AFTER`] σ. Filtering alone rounds off a gait's fast turns, which the
+//! refit restores: on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte noise)
+//! against the filter alone at σ = 1.75, mean joint error 1.106 → 1.091 % of the height, IoU
+//! against the true silhouette 0.918 → 0.925, error jitter 1.466 → 1.336 px, frames with
+//! IoU below 0.85: 111 → 40 (joint error lower on 41 clips, IoU higher on all 42); on 21
+//! others (seeds 15–21) 1.234 → 1.224 %, 0.928 → 0.933, 1.418 → 1.333 px, 23 → 8 frames.
+//!
+//! [`TrackOptions::smoothing`]: super::TrackOptions::smoothing
+
+use super::fit::{self, FitSettings};
+use super::{smooth, Clip, FrameFit, Progress, Timings, TrackerError, SETTLE_ITERATIONS};
+use crate::model::Pose;
+use std::time::Instant;
+
+/// Weight of a refit's pull to its filtered pose, in units of the frame-to-frame smoothness
+/// prior. On 4 walks and 4 jogs, refitted at 10 / 20 / 50 (unfiltered after): error jitter
+/// 1.622 / 1.431 / 1.441 px, joint error 0.954 / 0.960 / 0.972 %.
+const PULL: f64 = 20.0;
+
+/// σ of the filter after the refit, as a share of the first. On the 42 clips after the refit
+/// (from σ = 1.75) at 1 / 1.25 / 1.5 / 1.75 frames: joint error 1.091 / 1.099 / 1.111 /
+/// 1.128 %, error jitter 1.336 / 1.359 / 1.387 / 1.419 px (a wider filter rounds off the
+/// true motion's kinks, which the error jitter counts).
+const AFTER: f64 = 4.0 / 7.0;
+
+impl Clip<'_> {
+    /// Smooth the settled track `fits` of shape `shape` in place (nothing at σ = 0).
+    pub(super) fn smooth(
+        &self,
+        shape: &[f64],
+        fits: &mut [FrameFit],
+        progress: Progress,
+        timings: &mut Timings,
+    ) -> Result<(), TrackerError> {
+        use rayon::prelude::*;
+        let sigma = self.opts.smoothing;
+        if sigma.is_nan() || sigma <= 0.0 {
+            return Ok(());
+        }
+        let n = fits.len();
+        let anchors = filtered(fits, sigma);
+        let s = FitSettings {
+            w_smooth: self.opts.fit.w_smooth * PULL,
+            w_smooth_views: self.opts.fit.w_smooth_views * PULL,
+            iterations: SETTLE_ITERATIONS,
+            ..self.opts.fit.clone()
+        };
+        let t0 = Instant::now();
+        // Each refit reads the previous frame's fit (its features' surface points), not the
+        // previous refit, so every frame is refitted side by side.
+        let batch = 8 * rayon::current_num_threads();
+        let mut refitted = Vec::with_capacity(n);
+        for run in (0..n).collect::<Vec<_>>().chunks(batch) {
+            if !progress("smoothing", refitted.len(), n) {
+                return Err(TrackerError::Aborted);
+            }
+            let fits_now: &[FrameFit] = fits;
+            refitted.par_extend(run.par_iter().map(|&t| {
+                let prev = (t > 0).then(|| fits_now[t - 1].views.as_slice());
+                let obs = self.frame_observations(t, prev);
+                let targets = self.targets(t, &obs, Some(&anchors[t]));
+                fit::fit_seen(self.model, shape, &anchors[t], None, &targets, &s, false)
+            }));
+        }
+        for (f, r) in fits.iter_mut().zip(refitted) {
+            *f = FrameFit::new(r, std::mem::take(&mut f.relabelled));
+        }
+        let poses = filtered(fits, AFTER * sigma);
+        for (f, p) in fits.iter_mut().zip(poses) {
+            f.pose = p;
+        }
+        timings.local += t0.elapsed().as_secs_f64();
+        progress("smoothing", n, n);
+        Ok(())
+    }
+}
+
+/// The poses of `fits` filtered at `sigma`. In each frame's own limb labels: where a monocular
+/// pass relabelled a limb pair (`relabel`) the two labellings' poses blend over a few frames.
+/// Filtered in the first frame's labels instead (the relabelled pairs swapped back), the 42
+/// clips' error jitter rose to 2.029 px: a relabel there mostly exchanged a pair seen side
+/// by side (hip abduction on a turn) while the knees kept their labels.
+fn filtered(fits: &[FrameFit], sigma: f64) -> Vec<Pose> {
+    let poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
+    smooth::smooth_run(&poses, sigma)
+}
