@@ -37,7 +37,8 @@ pub struct TrackArgs {
     fps: f64,
     /// Temporal smoothing of the pose, σ in frames (0 = off): a zero-phase Gaussian-weighted
     /// local quadratic fit, each frame refitted against its image from the filtered pose, and
-    /// the result filtered again at 4σ/7. Re-tracked frames (--retrack) are filtered only.
+    /// the result filtered again at 4σ/7. Re-tracked frames (--retrack) are smoothed so too,
+    /// from themselves only.
     #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
     smooth: f64,
     /// Weight of the settling pass, which refits the whole track against the images with a

@@ -532,7 +532,7 @@ fn the_track_does_not_depend_on_the_thread_count() {
 /// alone, on a noisy 24-frame 640×360 jog, whose fast swings the filter rounds off: the
 /// refit jitters less than the raw track and the filter, fits closer than the filter (joint
 /// error and IoU against the truth), and keeps the joint error within issue 6's 10 % of the
-/// raw track's.
+/// raw track's. A re-track's frames are smoothed so too.
 #[test]
 fn smoothing_refits_the_filtered_track_to_the_images() {
     use bodyreshape_core::eval::{evaluate, jitter};
@@ -595,4 +595,34 @@ fn smoothing_refits_the_filtered_track_to_the_images() {
         f.1,
         s.1
     );
+    // A re-track forward from frame 5 smooths its frames so too, from themselves only.
+    use bodyreshape_core::track::retrack::{retrack, Direction};
+    use bodyreshape_core::track::smooth::smooth_frames;
+    let again = |smoothing: f64| {
+        let o = TrackOptions {
+            smoothing,
+            ..TrackOptions::default()
+        };
+        let (frames, mattes) = (&frames[4..], &mattes[4..]);
+        let first = truth.first_frame + 4;
+        let go = |_: &str, _: usize, _: usize| true;
+        retrack(
+            m,
+            &refitted,
+            frames,
+            mattes,
+            first,
+            Direction::Forward,
+            &o,
+            &go,
+        )
+        .unwrap()
+        .0
+    };
+    let mut filtered = again(0.0);
+    let (lo, hi) = (truth.first_frame + 4, truth.last_frame);
+    smooth_frames(&mut filtered, lo..=hi, DEFAULT_SMOOTHING);
+    let [f, s] = [&filtered, &again(DEFAULT_SMOOTHING)].map(measure);
+    println!("re-tracked from frame 5: filter {f:?}, refit {s:?}");
+    assert!(s.0 < f.0 && s.1 > f.1, "filter {f:?}, refit {s:?}");
 }

@@ -208,8 +208,8 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
         label: "Smoothing",
         hint: "Temporal smoothing of the tracked pose, in frames, so the reshape does not jitter \
 with per-frame fitting noise: a zero-phase Gaussian-weighted local quadratic fit of this σ, each \
-frame refitted to its image from the filtered pose, then filtered again at 4σ/7 (a re-track's \
-frames are filtered only). 0 is off.",
+frame refitted to its image from the filtered pose, then filtered again at 4σ/7 (a re-track \
+smooths the frames it re-tracks, from themselves only). 0 is off.",
         default: DEFAULT_SMOOTHING,
         range: (0.0, 10.0),
         display: (0.0, 4.0),

@@ -62,7 +62,7 @@ pub struct TrackOptions {
     /// or more); not done where every view is calibrated, whose solve runs to convergence.
     pub shape_refinements: usize,
     /// σ (frames) of the temporal smoothing of the pose (`smooth_fit`; 0: none). A re-track
-    /// ([`retrack::retrack`]) filters its frames at this σ without the refit.
+    /// ([`retrack::retrack`]) smooths the frames it re-tracks, from themselves only.
     pub smoothing: f64,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.

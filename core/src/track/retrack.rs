@@ -2,12 +2,14 @@
 //! frames, as the user does after pinning a frame where the automatic fit went wrong: the pose
 //! at the start frame is refitted with its pins, then each following frame (in the chosen
 //! direction) is fitted from its predecessor. The shape and the camera stay the track's;
-//! frames outside keep their poses. The re-tracked frames are filtered
-//! ([`TrackOptions::smoothing`]), from themselves only. Backward runs the forward machinery (KLT features
-//! included) on the reversed frames; between runs both ways and blends them.
+//! frames outside keep their poses. Backward runs the forward machinery (KLT features
+//! included) on the reversed frames; between runs both ways and blends them. The re-tracked
+//! frames are then smoothed as a track is ([`TrackOptions::smoothing`], `smooth_fit`: filter,
+//! refit against the images, filter), from themselves only; they are not settled.
 
 use super::{
-    pins_by_frame, silhouette, smooth, Clip, Progress, Timings, TrackOptions, TrackerError, View,
+    fit, pins_by_frame, silhouette, smooth, Clip, FrameFit, Progress, Timings, TrackOptions,
+    TrackerError, View,
 };
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose};
@@ -82,6 +84,7 @@ pub fn retrack(
         Direction::Backward => run.one_way(Direction::Backward, "frames", &mut timings)?,
         _ => run.one_way(Direction::Forward, "frames", &mut timings)?,
     };
+    let fitted = run.smoothed(fitted, &mut timings)?;
     let mut out = track.clone();
     out.pins = opts.pins.clone();
     for ft in fitted {
@@ -93,7 +96,6 @@ pub fn retrack(
     let last = first_frame + frames.len() as i64 - 1;
     out.first_frame = out.first_frame.min(first_frame);
     out.last_frame = out.last_frame.max(last);
-    smooth::smooth_frames(&mut out, first_frame..=last, opts.smoothing);
     Ok((out, timings))
 }
 
@@ -117,7 +119,7 @@ impl Run<'_> {
         stage: &str,
         timings: &mut Timings,
     ) -> Result<Vec<FrameTrack>, TrackerError> {
-        let (model, opts, n) = (self.model, self.opts, self.frames.len());
+        let n = self.frames.len();
         // Tracking order: index k is clip frame `number(k)`.
         let number = |k: usize| match direction {
             Direction::Backward => self.first_frame + (n - 1 - k) as i64,
@@ -151,6 +153,27 @@ impl Run<'_> {
             }
             _ => (self.frames, self.mattes),
         };
+        let clip = self.clip(frames, mattes, &tracking_index)?;
+        let fits = clip.pass(&self.track.shape, &start, self.progress, stage, timings)?;
+        let mut out: Vec<FrameTrack> = fits
+            .iter()
+            .enumerate()
+            .map(|(k, f)| clip.frame_track(k, f, number(k)))
+            .collect();
+        out.sort_by_key(|f| f.frame);
+        Ok(out)
+    }
+
+    /// The re-tracked frames `frames` and `mattes` in tracking order as a clip, with the pins
+    /// of the frames `tracking_index` numbers (a clip frame → its tracking index, if
+    /// re-tracked).
+    fn clip<'b>(
+        &'b self,
+        frames: &[Gray],
+        mattes: &'b [Mask],
+        tracking_index: &dyn Fn(i64) -> Option<usize>,
+    ) -> Result<Clip<'b>, TrackerError> {
+        let (model, opts) = (self.model, self.opts);
         // The pins of the re-tracked frames, renumbered by tracking index (errors name the
         // track's own pin index).
         let (index, pins): (Vec<usize>, Vec<Pin>) = opts
@@ -168,14 +191,14 @@ impl Run<'_> {
                 ))
             })
             .unzip();
-        let pins = pins_by_frame(model, &pins, 0, n, 1).map_err(|e| match e {
+        let pins = pins_by_frame(model, &pins, 0, frames.len(), 1).map_err(|e| match e {
             TrackerError::BadPin { index: i, why } => TrackerError::BadPin {
                 index: index[i],
                 why,
             },
             e => e,
         })?;
-        let clip = Clip {
+        Ok(Clip {
             model,
             views: pins
                 .into_iter()
@@ -184,15 +207,42 @@ impl Run<'_> {
             splits: silhouette::splits(model),
             opts,
             anchor_first: true,
-        };
-        let fits = clip.pass(&self.track.shape, &start, self.progress, stage, timings)?;
-        let mut out: Vec<FrameTrack> = fits
+        })
+    }
+
+    /// The re-tracked frames `fitted` (clip order) smoothed as `Clip::smooth` smooths a track.
+    fn smoothed(
+        &self,
+        mut fitted: Vec<FrameTrack>,
+        timings: &mut Timings,
+    ) -> Result<Vec<FrameTrack>, TrackerError> {
+        let sigma = self.opts.smoothing;
+        if sigma.is_nan() || sigma <= 0.0 {
+            return Ok(fitted);
+        }
+        let clip = self.clip(self.frames, self.mattes, &|frame| {
+            let k = frame - self.first_frame;
+            (0..self.frames.len() as i64)
+                .contains(&k)
+                .then_some(k as usize)
+        })?;
+        let shape = &self.track.shape;
+        let rest = self.model.rest_shape(shape);
+        let cam = &self.track.views[0];
+        let mut fits: Vec<FrameFit> = fitted
             .iter()
-            .enumerate()
-            .map(|(k, f)| clip.frame_track(k, f, number(k)))
+            .map(|f| FrameFit {
+                pose: f.pose,
+                error: f.views[0].fit_error,
+                views: vec![fit::model_view(self.model, &rest, &f.pose, cam)],
+                relabelled: Vec::new(),
+            })
             .collect();
-        out.sort_by_key(|f| f.frame);
-        Ok(out)
+        clip.smooth(shape, &mut fits, self.progress, timings)?;
+        for (k, (ft, f)) in fitted.iter_mut().zip(&fits).enumerate() {
+            *ft = clip.frame_track(k, f, ft.frame);
+        }
+        Ok(fitted)
     }
 }
 

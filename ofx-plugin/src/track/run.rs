@@ -18,13 +18,14 @@ use std::time::Duration;
 const POLL: Duration = Duration::from_millis(100);
 
 /// Share (start, length) of the tracker's run per stage of `core::track::track`; a re-track
-/// has only the frames stage, or a forward and a backward one.
+/// has only the frames stage, or a forward and a backward one, and the smoothing.
 fn stage_span(stage: &str, retrack: bool) -> Option<(f64, f64)> {
     match stage {
-        "frames" if retrack => Some((0.0, 1.0)),
+        "frames" if retrack => Some((0.0, 0.9)),
         // The two runs of a re-track between two frames.
-        "forward" => Some((0.0, 0.5)),
-        "backward" => Some((0.5, 0.5)),
+        "forward" => Some((0.0, 0.45)),
+        "backward" => Some((0.45, 0.45)),
+        "smoothing" if retrack => Some((0.9, 0.1)),
         "features" => Some((0.0, 0.1)),
         // Monocular clips only: the first frames tracked facing both ways.
         "facing" => Some((0.1, 0.1)),
@@ -180,7 +181,8 @@ mod tests {
         }
         assert!((end - 1.0).abs() < 1e-12);
         assert_eq!(stage_span("unknown", false), None);
-        assert_eq!(stage_span("frames", true), Some((0.0, 1.0)));
-        assert_eq!(stage_span("backward", true), Some((0.5, 0.5)));
+        assert_eq!(stage_span("frames", true), Some((0.0, 0.9)));
+        assert_eq!(stage_span("backward", true), Some((0.45, 0.45)));
+        assert_eq!(stage_span("smoothing", true), Some((0.9, 0.1)));
     }
 }
