@@ -198,6 +198,12 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
             a.masks.len()
         ));
     }
+    if !(a.smooth >= 0.0 && a.smooth.is_finite()) {
+        return Err(format!(
+            "--smooth must be a finite σ ≥ 0 (frames), not {}",
+            a.smooth
+        ));
+    }
     if !(a.settle >= 0.0 && a.settle.is_finite()) {
         return Err(format!(
             "--settle must be a finite weight ≥ 0, not {}",
@@ -224,9 +230,6 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         .zip(&a.masks)
         .map(|(f, m)| load_clip(f, m))
         .collect::<Result<Vec<_>, _>>()?;
-    if !(a.smooth.is_finite() && a.smooth >= 0.0) {
-        return Err(format!("--smooth {} must be ≥ 0", a.smooth));
-    }
     let opts = TrackOptions {
         keyframes: a.keyframes,
         settle: a.settle,

@@ -206,6 +206,20 @@ fn missing_inputs_are_named() {
         "/tmp/x.track",
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/frames"));
+    // A bad σ is named before any frame is read.
+    let out = run(&[
+        "track",
+        "--frames",
+        "/x",
+        "--masks",
+        "/x",
+        "--smooth",
+        "NaN",
+        "-o",
+        "/tmp/x.track",
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("--smooth must be a finite σ ≥ 0 (frames), not NaN"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

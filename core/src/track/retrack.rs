@@ -216,21 +216,26 @@ impl Run<'_> {
         mut fitted: Vec<FrameTrack>,
         timings: &mut Timings,
     ) -> Result<Vec<FrameTrack>, TrackerError> {
-        let sigma = self.opts.smoothing;
-        if sigma.is_nan() || sigma <= 0.0 {
+        use rayon::prelude::*;
+        if !smooth::smooths(self.opts.smoothing) {
             return Ok(fitted);
         }
+        // The frames' features again, in clip order.
+        let t0 = std::time::Instant::now();
         let clip = self.clip(self.frames, self.mattes, &|frame| {
             let k = frame - self.first_frame;
             (0..self.frames.len() as i64)
                 .contains(&k)
                 .then_some(k as usize)
         })?;
+        timings.features += t0.elapsed().as_secs_f64();
         let shape = &self.track.shape;
         let rest = self.model.rest_shape(shape);
         let cam = &self.track.views[0];
+        // A frame's silhouette gives the next frame's features their surface points; the
+        // refit renders and scores each frame anew.
         let mut fits: Vec<FrameFit> = fitted
-            .iter()
+            .par_iter()
             .map(|f| FrameFit {
                 pose: f.pose,
                 error: f.views[0].fit_error,

@@ -15,14 +15,18 @@ use crate::trackfile::Track;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Default σ (frames) of the tracker's smoothing (`TrackOptions::smoothing`, which refits the
-/// frames between this filter and a lighter one: `smooth_fit`) and of `bodyreshape smooth`.
-/// As the filter alone, against the local line at σ = 1
-/// that it replaces, on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte
-/// noise): mean joint error 1.133 → 1.106 % of the height, IoU against the true silhouette
+/// frames between this filter and a lighter one) and of `bodyreshape smooth`. This filter
+/// alone, against the local line at σ = 1 that it replaced, on 42 synthetic clips (walk /
+/// jog / turn, seeds 1–14, 1.5 px matte noise): mean joint error 1.133 → 1.106 % of the height, IoU against the true silhouette
 /// 0.908 → 0.918, error jitter 1.476 → 1.466 px; on 21 others (seeds 15–21) 1.254 → 1.234 %,
 /// 0.921 → 0.928, 1.433 → 1.418 px. σ = 1.5 fits closer (1.089 %, 0.924) but jitters more
 /// (1.511 px).
 pub const DEFAULT_SMOOTHING: f64 = 1.75;
+
+/// Whether σ = `sigma` smooths at all (0, negative and NaN do not).
+pub fn smooths(sigma: f64) -> bool {
+    sigma > 0.0
+}
 
 /// Smooth the poses of `track` with a Gaussian of `sigma` frames (0 leaves them as they are).
 pub fn smooth_track(track: &mut Track, sigma: f64) {
@@ -32,7 +36,7 @@ pub fn smooth_track(track: &mut Track, sigma: f64) {
 /// Smooth the poses of the frames of `track` in `range` (a re-tracked part), from those
 /// frames only; the others keep theirs.
 pub fn smooth_frames(track: &mut Track, range: std::ops::RangeInclusive<i64>, sigma: f64) {
-    if sigma.is_nan() || sigma <= 0.0 {
+    if !smooths(sigma) {
         return;
     }
     let n = track.frames.len();
@@ -87,7 +91,10 @@ fn root_rotation() -> [usize; 3] {
 /// three frames fall back to a line or an average.
 fn kernel(t: usize, n: usize, sigma: f64) -> (usize, Vec<f64>) {
     let radius = (3.0 * sigma).ceil() as usize;
-    let (lo, hi) = (t.saturating_sub(radius), (t + radius).min(n - 1));
+    let (lo, hi) = (
+        t.saturating_sub(radius),
+        t.saturating_add(radius).min(n - 1),
+    );
     let taps: Vec<(f64, f64)> = (lo..=hi)
         .map(|s| {
             let u = s as f64 - t as f64;

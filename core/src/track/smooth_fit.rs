@@ -30,7 +30,8 @@ const PULL: f64 = 20.0;
 const AFTER: f64 = 4.0 / 7.0;
 
 impl Clip<'_> {
-    /// Smooth the settled track `fits` of shape `shape` in place (nothing at σ = 0).
+    /// Smooth the settled track `fits` of shape `shape` in place (nothing at σ = 0). Its time
+    /// counts as local fitting.
     pub(super) fn smooth(
         &self,
         shape: &[f64],
@@ -40,7 +41,7 @@ impl Clip<'_> {
     ) -> Result<(), TrackerError> {
         use rayon::prelude::*;
         let sigma = self.opts.smoothing;
-        if sigma.is_nan() || sigma <= 0.0 {
+        if !smooth::smooths(sigma) {
             return Ok(());
         }
         let n = fits.len();
@@ -53,16 +54,17 @@ impl Clip<'_> {
         };
         let t0 = Instant::now();
         // Each refit reads the previous frame's fit (its features' surface points), not the
-        // previous refit, so every frame is refitted side by side.
+        // previous refit, so every frame is refitted side by side, in batches between progress
+        // reports (and abort checks).
         let batch = 8 * rayon::current_num_threads();
         let mut refitted = Vec::with_capacity(n);
-        for run in (0..n).collect::<Vec<_>>().chunks(batch) {
-            if !progress("smoothing", refitted.len(), n) {
+        let settled: &[FrameFit] = fits;
+        for start in (0..n).step_by(batch) {
+            if !progress("smoothing", start, n) {
                 return Err(TrackerError::Aborted);
             }
-            let fits_now: &[FrameFit] = fits;
-            refitted.par_extend(run.par_iter().map(|&t| {
-                let prev = (t > 0).then(|| fits_now[t - 1].views.as_slice());
+            refitted.par_extend((start..n.min(start + batch)).into_par_iter().map(|t| {
+                let prev = (t > 0).then(|| settled[t - 1].views.as_slice());
                 let obs = self.frame_observations(t, prev);
                 let targets = self.targets(t, &obs, Some(&anchors[t]));
                 fit::fit_seen(self.model, shape, &anchors[t], None, &targets, &s, false)
@@ -71,6 +73,8 @@ impl Clip<'_> {
         for (f, r) in fits.iter_mut().zip(refitted) {
             *f = FrameFit::new(r, std::mem::take(&mut f.relabelled));
         }
+        // The fit error and silhouettes stay the refit's (the track file's fit error and
+        // confidence): the last filter moves a pose by a fraction of a pixel.
         let poses = filtered(fits, AFTER * sigma);
         for (f, p) in fits.iter_mut().zip(poses) {
             f.pose = p;
