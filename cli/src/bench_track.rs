@@ -107,13 +107,14 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
             "global": t.global / n,
             "repair": t.repair / n,
             "turns": t.turns / n,
+            "smoothing": t.smoothing / n,
         },
     });
     if b.json {
         println!("{out}");
     } else {
         println!(
-            "{} frames {}×{}: {:.3} s/frame (features {:.3}, keyframes {:.3}, local {:.3}, global {:.3}, repair {:.3}, turns {:.3})",
+            "{} frames {}×{}: {:.3} s/frame (features {:.3}, keyframes {:.3}, local {:.3}, global {:.3}, repair {:.3}, turns {:.3}, smoothing {:.3})",
             frames.len(),
             frames[0].width,
             frames[0].height,
@@ -123,7 +124,8 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
             t.local / n,
             t.global / n,
             t.repair / n,
-            t.turns / n
+            t.turns / n,
+            t.smoothing / n
         );
     }
     Ok(())

@@ -397,14 +397,15 @@ impl Summary<'_> {
         }
         s += &format!(
             "          {:.2} s/frame (features {:.2} s, keyframes {:.2} s, local {:.2} s, \
-             global {:.2} s, repair {:.2} s, turns {:.2} s in all)\n",
+             global {:.2} s, repair {:.2} s, turns {:.2} s, smoothing {:.2} s in all)\n",
             self.track_s / n,
             t.features,
             t.keyframes,
             t.local,
             t.global,
             t.repair,
-            t.turns
+            t.turns,
+            t.smoothing
         );
         s += "reshaped  (PNG sequences, warp on ";
         s += self.device;

@@ -233,10 +233,19 @@ fn bench_track_reports_seconds_per_frame_per_stage() {
     assert_eq!(v["frames"], 3);
     assert_eq!(v["size"], serde_json::json!([200, 150]));
     let stages = &v["stages_seconds_per_frame"];
-    for s in ["features", "keyframes", "local", "global"] {
+    for s in [
+        "features",
+        "keyframes",
+        "local",
+        "global",
+        "repair",
+        "turns",
+        "smoothing",
+    ] {
         assert!(stages[s].as_f64().is_some(), "stage {s} missing: {v}");
     }
     assert!(stages["local"].as_f64().unwrap() > 0.0);
+    assert!(stages["smoothing"].as_f64().unwrap() > 0.0);
     assert!(v["seconds_per_frame"].as_f64().unwrap() > 0.0);
 }
 

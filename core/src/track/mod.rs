@@ -172,11 +172,13 @@ pub struct Timings {
     pub repair: f64,
     /// Tracking the stretches between side views again from their mirror (`turns`).
     pub turns: f64,
+    /// Refitting the frames between the smoothing's two filters (`smooth_fit`).
+    pub smoothing: f64,
 }
 
 impl Timings {
     /// Every stage's seconds.
-    fn stages_mut(&mut self) -> [&mut f64; 6] {
+    fn stages_mut(&mut self) -> [&mut f64; 7] {
         [
             &mut self.features,
             &mut self.keyframes,
@@ -184,6 +186,7 @@ impl Timings {
             &mut self.global,
             &mut self.repair,
             &mut self.turns,
+            &mut self.smoothing,
         ]
     }
 

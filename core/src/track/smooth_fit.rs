@@ -30,8 +30,7 @@ const PULL: f64 = 20.0;
 const AFTER: f64 = 4.0 / 7.0;
 
 impl Clip<'_> {
-    /// Smooth the settled track `fits` of shape `shape` in place (nothing at σ = 0). Its time
-    /// counts as local fitting.
+    /// Smooth the settled track `fits` of shape `shape` in place (nothing at σ = 0).
     pub(super) fn smooth(
         &self,
         shape: &[f64],
@@ -79,7 +78,7 @@ impl Clip<'_> {
         for (f, p) in fits.iter_mut().zip(poses) {
             f.pose = p;
         }
-        timings.local += t0.elapsed().as_secs_f64();
+        timings.smoothing += t0.elapsed().as_secs_f64();
         progress("smoothing", n, n);
         Ok(())
     }
