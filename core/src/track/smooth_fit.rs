@@ -73,7 +73,8 @@ impl Clip<'_> {
             *f = FrameFit::new(r, std::mem::take(&mut f.relabelled));
         }
         // The fit error and silhouettes stay the refit's (the track file's fit error and
-        // confidence): the last filter moves a pose by a fraction of a pixel.
+        // confidence): the last filter moves the joints by 0.05–0.22 px on average (walk 1,
+        // jogs 1 and 2, turn 1; at most 0.75–5.8 px, one joint of one frame).
         let poses = filtered(fits, AFTER * sigma);
         for (f, p) in fits.iter_mut().zip(poses) {
             f.pose = p;
