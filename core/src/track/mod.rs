@@ -731,9 +731,10 @@ impl Clip<'_> {
     /// An end frame is anchored at the linear extrapolation from its two inner neighbours.
     /// A sweep refits the even frames, then the odd ones: a frame's anchor and features come
     /// from its neighbours, of the other parity, so the frames of one parity are refitted in
-    /// parallel. An end frame's anchor also reads its next-but-one neighbour, of its own parity,
-    /// as it was before the half sweep, whatever batch it was refitted in: the batches' size
-    /// follows the thread count, and the result must not.
+    /// parallel. An end frame's anchor also reads its next-but-one neighbour, of its own parity:
+    /// the half sweep's refits are written back after all of them, so it is read as it was
+    /// before, whatever batch ([`refit_batches`]) it was refitted in (the batches' size follows
+    /// the thread count, and the result must not).
     /// `rendered`: whether the fits' silhouettes are of this shape (not after it changed).
     fn settle(
         &self,
@@ -743,7 +744,6 @@ impl Clip<'_> {
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
-        use rayon::prelude::*;
         let n = fits.len();
         if !self.settles(n) {
             return Ok(());
@@ -755,31 +755,23 @@ impl Clip<'_> {
             ..self.opts.fit.clone()
         };
         let t0 = Instant::now();
-        // Frames refitted between progress reports (and abort checks).
-        let batch = 8 * rayon::current_num_threads();
         let mut done = 0;
         for sweep in 0..SETTLE_SWEEPS {
             // A refitted frame's silhouettes are of this shape.
             let rendered = rendered || sweep > 0;
             for parity in 0..2 {
                 let frames: Vec<usize> = (parity..n).step_by(2).collect();
-                // The poses as they were before this half sweep: the anchors read them, also
-                // of frames of this parity refitted in an earlier batch.
-                let then: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-                for run in frames.chunks(batch) {
-                    if !progress("settling", done, SETTLE_SWEEPS * n) {
-                        return Err(TrackerError::Aborted);
-                    }
-                    let fits_now: &[FrameFit] = fits;
-                    let refitted: Vec<fit::FitResult> = run
-                        .par_iter()
-                        .map(|&t| self.settle_frame(t, shape, fits_now, &then, rendered, &s))
-                        .collect();
-                    for (&t, r) in run.iter().zip(refitted) {
-                        fits[t] = FrameFit::new(r, std::mem::take(&mut fits[t].relabelled));
-                    }
-                    done += run.len();
+                let before: &[FrameFit] = fits;
+                let refitted = refit_batches(
+                    &frames,
+                    ("settling", done, SETTLE_SWEEPS * n),
+                    progress,
+                    |t| self.settle_frame(t, shape, before, rendered, &s),
+                )?;
+                for (&t, r) in frames.iter().zip(refitted) {
+                    fits[t] = FrameFit::new(r, std::mem::take(&mut fits[t].relabelled));
                 }
+                done += frames.len();
             }
         }
         timings.local += t0.elapsed().as_secs_f64();
@@ -794,15 +786,13 @@ impl Clip<'_> {
         t: usize,
         shape: &[f64],
         fits: &[FrameFit],
-        then: &[Pose],
         rendered: bool,
         s: &FitSettings,
     ) -> fit::FitResult {
         let n = fits.len();
-        // The neighbours in this frame's limb labels, as they were before the half sweep (it
-        // changes only the frames of this frame's parity).
-        let after = |k: usize| relabel::in_labels_of(&then[k], &fits[t + 1..=k]);
-        let before = |k: usize| relabel::in_labels_of(&then[k], &fits[k + 1..=t]);
+        // The neighbours in this frame's limb labels.
+        let after = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[t + 1..=k]);
+        let before = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[k + 1..=t]);
         let anchor = match t {
             0 => kinematics::predict(&after(2), &after(1), 1.0),
             _ if t == n - 1 => kinematics::predict(&before(t - 2), &before(t - 1), 1.0),
@@ -1216,6 +1206,26 @@ fn pins_by_frame(
             bary: [1.0, 0.0, 0.0],
             target: p.image,
         });
+    }
+    Ok(out)
+}
+
+/// `refit(t)` for each frame of `frames`, side by side in batches between progress reports
+/// (and abort checks) of `stage`, `done` of `total` before them; the fits in `frames`' order.
+fn refit_batches(
+    frames: &[usize],
+    (stage, done, total): (&str, usize, usize),
+    progress: Progress,
+    refit: impl Fn(usize) -> fit::FitResult + Sync,
+) -> Result<Vec<fit::FitResult>, TrackerError> {
+    use rayon::prelude::*;
+    let batch = 8 * rayon::current_num_threads();
+    let mut out = Vec::with_capacity(frames.len());
+    for run in frames.chunks(batch) {
+        if !progress(stage, done + out.len(), total) {
+            return Err(TrackerError::Aborted);
+        }
+        out.par_extend(run.par_iter().map(|&t| refit(t)));
     }
     Ok(out)
 }

@@ -14,7 +14,9 @@
 //! [`TrackOptions::smoothing`]: super::TrackOptions::smoothing
 
 use super::fit::{self, FitSettings};
-use super::{smooth, Clip, FrameFit, Progress, Timings, TrackerError, SETTLE_ITERATIONS};
+use super::{
+    refit_batches, smooth, Clip, FrameFit, Progress, Timings, TrackerError, SETTLE_ITERATIONS,
+};
 use crate::model::Pose;
 use std::time::Instant;
 
@@ -38,7 +40,6 @@ impl Clip<'_> {
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
-        use rayon::prelude::*;
         let sigma = self.opts.smoothing;
         if !smooth::smooths(sigma) {
             return Ok(());
@@ -53,22 +54,15 @@ impl Clip<'_> {
         };
         let t0 = Instant::now();
         // Each refit reads the previous frame's fit (its features' surface points), not the
-        // previous refit, so every frame is refitted side by side, in batches between progress
-        // reports (and abort checks).
-        let batch = 8 * rayon::current_num_threads();
-        let mut refitted = Vec::with_capacity(n);
+        // previous refit, so every frame is refitted side by side.
+        let frames: Vec<usize> = (0..n).collect();
         let settled: &[FrameFit] = fits;
-        for start in (0..n).step_by(batch) {
-            if !progress("smoothing", start, n) {
-                return Err(TrackerError::Aborted);
-            }
-            refitted.par_extend((start..n.min(start + batch)).into_par_iter().map(|t| {
-                let prev = (t > 0).then(|| settled[t - 1].views.as_slice());
-                let obs = self.frame_observations(t, prev);
-                let targets = self.targets(t, &obs, Some(&anchors[t]));
-                fit::fit_seen(self.model, shape, &anchors[t], None, &targets, &s, false)
-            }));
-        }
+        let refitted = refit_batches(&frames, ("smoothing", 0, n), progress, |t| {
+            let prev = (t > 0).then(|| settled[t - 1].views.as_slice());
+            let obs = self.frame_observations(t, prev);
+            let targets = self.targets(t, &obs, Some(&anchors[t]));
+            fit::fit_seen(self.model, shape, &anchors[t], None, &targets, &s, false)
+        })?;
         for (f, r) in fits.iter_mut().zip(refitted) {
             *f = FrameFit::new(r, std::mem::take(&mut f.relabelled));
         }
