@@ -70,21 +70,48 @@ pub fn retrack(
         model,
         track,
         frames,
-        mattes,
         first_frame,
         opts,
         progress,
     };
-    let fitted = match direction {
-        Direction::Between if frames.len() > 1 => {
-            let f = run.one_way(Direction::Forward, "forward", &mut timings)?;
-            let b = run.one_way(Direction::Backward, "backward", &mut timings)?;
-            blend_runs(model, cam, &track.shape, f, b)
-        }
-        Direction::Backward => run.one_way(Direction::Backward, "frames", &mut timings)?,
-        _ => run.one_way(Direction::Forward, "frames", &mut timings)?,
+    // A backward run tracks the frames reversed.
+    let reversed = || -> (Vec<Gray>, Vec<Mask>) {
+        (
+            frames.iter().rev().cloned().collect(),
+            mattes.iter().rev().cloned().collect(),
+        )
     };
-    let fitted = run.smoothed(fitted, &mut timings)?;
+    // The fitted frames, and the forward run's clip where there is one (the smoothing's).
+    let (fitted, forward) = match direction {
+        Direction::Backward => {
+            let (frames, mattes) = reversed();
+            let clip = run.clip(Direction::Backward, &frames, &mattes, &mut timings)?;
+            let b = run.one_way(&clip, Direction::Backward, "frames", &mut timings)?;
+            (b, None)
+        }
+        Direction::Between if frames.len() > 1 => {
+            let clip = run.clip(Direction::Forward, frames, mattes, &mut timings)?;
+            let f = run.one_way(&clip, Direction::Forward, "forward", &mut timings)?;
+            let (frames, mattes) = reversed();
+            let back = run.clip(Direction::Backward, &frames, &mattes, &mut timings)?;
+            let b = run.one_way(&back, Direction::Backward, "backward", &mut timings)?;
+            (blend_runs(model, cam, &track.shape, f, b), Some(clip))
+        }
+        _ => {
+            let clip = run.clip(Direction::Forward, frames, mattes, &mut timings)?;
+            let f = run.one_way(&clip, Direction::Forward, "frames", &mut timings)?;
+            (f, Some(clip))
+        }
+    };
+    let fitted = if smooth::smooths(opts.smoothing) {
+        let clip = match forward {
+            Some(clip) => clip,
+            None => run.clip(Direction::Forward, frames, mattes, &mut timings)?,
+        };
+        run.smoothed(&clip, fitted, &mut timings)?
+    } else {
+        fitted
+    };
     let mut out = track.clone();
     out.pins = opts.pins.clone();
     for ft in fitted {
@@ -104,17 +131,17 @@ struct Run<'a> {
     model: &'a BodyModel,
     track: &'a Track,
     frames: &'a [Gray],
-    mattes: &'a [Mask],
     first_frame: i64,
     opts: &'a TrackOptions,
     progress: Progress<'a>,
 }
 
 impl Run<'_> {
-    /// One pass from the first frame forward or from the last backward; the fitted frames in
-    /// clip order.
+    /// One pass of `clip` (the frames in tracking order, [`Run::clip`]) from the first frame
+    /// forward or from the last backward; the fitted frames in clip order.
     fn one_way(
         &self,
+        clip: &Clip,
         direction: Direction,
         stage: &str,
         timings: &mut Timings,
@@ -133,27 +160,6 @@ impl Run<'_> {
                 why: format!("frame {from} is not in the track: track it first"),
             })?
             .pose;
-        // Tracking index of clip frame `frame`, if re-tracked.
-        let tracking_index = |frame: i64| {
-            let k = match direction {
-                Direction::Backward => self.first_frame + n as i64 - 1 - frame,
-                _ => frame - self.first_frame,
-            };
-            (0..n as i64).contains(&k).then_some(k as usize)
-        };
-        // The frames in tracking order: a backward run tracks them reversed.
-        let reversed: (Vec<Gray>, Vec<Mask>);
-        let (frames, mattes) = match direction {
-            Direction::Backward => {
-                reversed = (
-                    self.frames.iter().rev().cloned().collect(),
-                    self.mattes.iter().rev().cloned().collect(),
-                );
-                (&reversed.0[..], &reversed.1[..])
-            }
-            _ => (self.frames, self.mattes),
-        };
-        let clip = self.clip(frames, mattes, &tracking_index)?;
         let fits = clip.pass(&self.track.shape, &start, self.progress, stage, timings)?;
         let mut out: Vec<FrameTrack> = fits
             .iter()
@@ -164,16 +170,25 @@ impl Run<'_> {
         Ok(out)
     }
 
-    /// The re-tracked frames `frames` and `mattes` in tracking order as a clip, with the pins
-    /// of the frames `tracking_index` numbers (a clip frame → its tracking index, if
-    /// re-tracked).
+    /// The re-tracked frames `frames` and `mattes`, in the tracking order of `direction`
+    /// (reversed backward), as a clip with their pins; its features count in `timings`.
     fn clip<'b>(
         &'b self,
+        direction: Direction,
         frames: &[Gray],
         mattes: &'b [Mask],
-        tracking_index: &dyn Fn(i64) -> Option<usize>,
+        timings: &mut Timings,
     ) -> Result<Clip<'b>, TrackerError> {
-        let (model, opts) = (self.model, self.opts);
+        let (model, opts, n) = (self.model, self.opts, frames.len());
+        let t0 = std::time::Instant::now();
+        // Tracking index of clip frame `frame`, if re-tracked.
+        let tracking_index = |frame: i64| {
+            let k = match direction {
+                Direction::Backward => self.first_frame + n as i64 - 1 - frame,
+                _ => frame - self.first_frame,
+            };
+            (0..n as i64).contains(&k).then_some(k as usize)
+        };
         // The pins of the re-tracked frames, renumbered by tracking index (errors name the
         // track's own pin index).
         let (index, pins): (Vec<usize>, Vec<Pin>) = opts
@@ -191,14 +206,14 @@ impl Run<'_> {
                 ))
             })
             .unzip();
-        let pins = pins_by_frame(model, &pins, 0, frames.len(), 1).map_err(|e| match e {
+        let pins = pins_by_frame(model, &pins, 0, n, 1).map_err(|e| match e {
             TrackerError::BadPin { index: i, why } => TrackerError::BadPin {
                 index: index[i],
                 why,
             },
             e => e,
         })?;
-        Ok(Clip {
+        let clip = Clip {
             model,
             views: pins
                 .into_iter()
@@ -207,28 +222,20 @@ impl Run<'_> {
             splits: silhouette::splits(model),
             opts,
             anchor_first: true,
-        })
+        };
+        timings.features += t0.elapsed().as_secs_f64();
+        Ok(clip)
     }
 
-    /// The re-tracked frames `fitted` (clip order) smoothed as `Clip::smooth` smooths a track.
+    /// The re-tracked frames `fitted` (clip order) smoothed as `Clip::smooth` smooths a track,
+    /// with their forward clip `clip`.
     fn smoothed(
         &self,
+        clip: &Clip,
         mut fitted: Vec<FrameTrack>,
         timings: &mut Timings,
     ) -> Result<Vec<FrameTrack>, TrackerError> {
         use rayon::prelude::*;
-        if !smooth::smooths(self.opts.smoothing) {
-            return Ok(fitted);
-        }
-        // The frames' features again, in clip order.
-        let t0 = std::time::Instant::now();
-        let clip = self.clip(self.frames, self.mattes, &|frame| {
-            let k = frame - self.first_frame;
-            (0..self.frames.len() as i64)
-                .contains(&k)
-                .then_some(k as usize)
-        })?;
-        timings.features += t0.elapsed().as_secs_f64();
         let shape = &self.track.shape;
         let rest = self.model.rest_shape(shape);
         let cam = &self.track.views[0];
