@@ -17,10 +17,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 /// Default σ (frames) of the tracker's smoothing (`TrackOptions::smoothing`, which refits the
 /// frames between this filter and a lighter one) and of `bodyreshape smooth`. This filter
 /// alone, against the local line at σ = 1 that it replaced, on 42 synthetic clips (walk /
-/// jog / turn, seeds 1–14, 1.5 px matte noise): mean joint error 1.133 → 1.106 % of the height, IoU against the true silhouette
-/// 0.908 → 0.918, error jitter 1.476 → 1.466 px; on 21 others (seeds 15–21) 1.254 → 1.234 %,
-/// 0.921 → 0.928, 1.433 → 1.418 px. σ = 1.5 fits closer (1.089 %, 0.924) but jitters more
-/// (1.511 px).
+/// jog / turn, seeds 1–14, 1.5 px matte noise): mean joint error 1.133 → 1.106 % of the
+/// height, IoU against the true silhouette 0.908 → 0.918, error jitter 1.476 → 1.466 px; on
+/// 21 others (seeds 15–21) 1.254 → 1.234 %, 0.921 → 0.928, 1.433 → 1.418 px. σ = 1.5 fits
+/// closer (1.089 %, 0.924) but jitters more (1.511 px).
 pub const DEFAULT_SMOOTHING: f64 = 1.75;
 
 /// Whether σ = `sigma` smooths at all (0, negative and NaN do not).
