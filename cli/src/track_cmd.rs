@@ -41,8 +41,8 @@ pub struct TrackArgs {
     /// from themselves only.
     #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
     smooth: f64,
-    /// Weight of the settling pass, which refits the whole track against the images with a
-    /// second-difference prior (in units of the frame-to-frame prior; 0 = off).
+    /// Weight of settling, which solves the whole track again against the images with the
+    /// second differences of its motion in the image (pixels) as a smoothness term (0 = off).
     #[arg(long, default_value_t = TrackOptions::default().settle)]
     settle: f64,
     /// Rounds of shape refinement after settling (monocular): the shape solved again on the

@@ -510,10 +510,7 @@ fn add_priors(
     let Some(first) = targets.first() else {
         return;
     };
-    let scale = match first.cam {
-        Camera::ScaledOrthographic { scale, .. } => *scale,
-        Camera::Perspective { k, .. } => k[0][0] / 4.0,
-    };
+    let scale = pixel_scale(first.cam);
     let data = (ne.sil_n.max(1) as f64).sqrt();
     if let Some(prev) = first.previous {
         let w_smooth = if targets.len() > 1 {
@@ -551,6 +548,51 @@ fn add_priors(
     }
     for (k, &c) in shape.iter().enumerate() {
         ne.add_one(POSE_DOFS + k, s.w_shape_prior, c);
+    }
+}
+
+/// Pixels per unit of root translation that the priors count (a perspective view's at 4 m).
+pub fn pixel_scale(cam: &Camera) -> f64 {
+    match cam {
+        Camera::ScaledOrthographic { scale, .. } => *scale,
+        Camera::Perspective { k, .. } => k[0][0] / 4.0,
+    }
+}
+
+/// A frame's energy at `pose` (shape fixed), linearised over the pose DOFs: the solve over
+/// many frames at once of [`super::window`] adds them up.
+pub struct Linearised {
+    /// Gauss-Newton normal matrix and gradient (empty without the Jacobians), and cost.
+    pub h: DMatrix<f64>,
+    pub g: DVector<f64>,
+    pub cost: f64,
+    /// √ of the count of silhouette residuals: the scale of the priors against the data.
+    pub data: f64,
+    /// RMS silhouette residual (pixels) over all views.
+    pub error: f64,
+    /// The model's silhouette in each view.
+    pub views: Vec<ModelView>,
+}
+
+/// The energy of `pose` against `targets` linearised ([`Linearised`]; its cost alone
+/// without `jacobian`); `seen` as in [`fit_seen`].
+pub fn linearised(
+    model: &BodyModel,
+    rest: &RestShape,
+    pose: &Pose,
+    seen: Option<Vec<ModelView>>,
+    targets: &[FrameTarget],
+    s: &FitSettings,
+    jacobian: bool,
+) -> Linearised {
+    let (ne, views) = linearise(model, rest, &[], pose, seen, targets, s, false, jacobian);
+    Linearised {
+        data: (ne.sil_n.max(1) as f64).sqrt(),
+        error: (ne.sil_sq / ne.sil_n.max(1) as f64).sqrt(),
+        h: ne.h,
+        g: ne.g,
+        cost: ne.cost,
+        views,
     }
 }
 

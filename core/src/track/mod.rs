@@ -14,6 +14,7 @@ mod nearest;
 mod relabel;
 mod repair;
 pub mod retrack;
+mod settle;
 pub mod silhouette;
 pub mod smooth;
 mod smooth_fit;
@@ -37,8 +38,9 @@ pub struct TrackOptions {
     pub fit: FitSettings,
     /// Particles per sub-chain search.
     pub particles: usize,
-    /// Weight of the second-difference prior of [`Clip::settle`], in units of the
-    /// frame-to-frame smoothness prior (0: the track is not settled).
+    /// Weight of the second differences of the motion in the image (pixels) in
+    /// [`Clip::settle`], scaled against a frame's data as the frame-to-frame smoothness prior
+    /// is (0: the track is not settled).
     pub settle: f64,
     /// Mean contour error (pixels) of a sub-chain above which it is searched globally.
     pub chain_threshold: f64,
@@ -75,7 +77,7 @@ impl Default for TrackOptions {
             keyframes: 20,
             fit: FitSettings::default(),
             particles: 40,
-            settle: 1.0,
+            settle: 0.1,
             chain_threshold: 2.0,
             swap_margin: 0.01,
             relabel: true,
@@ -723,94 +725,6 @@ impl Clip<'_> {
         )
     }
 
-    /// The whole track refitted against the images with smoothness inside the fit, which a
-    /// filter after it cannot give (issue 6): [`SETTLE_SWEEPS`] red-black Gauss-Seidel sweeps
-    /// over the frames, each frame refitted locally from its pose with its smoothness prior
-    /// anchored at the midpoint of its neighbours' poses, so that the prior penalises the
-    /// track's second difference, at [`TrackOptions::settle`] times the frame-to-frame weight.
-    /// An end frame is anchored at the linear extrapolation from its two inner neighbours.
-    /// A sweep refits the even frames, then the odd ones: a frame's anchor and features come
-    /// from its neighbours, of the other parity, so the frames of one parity are refitted in
-    /// parallel. An end frame's anchor also reads its next-but-one neighbour, of its own parity:
-    /// the half sweep's refits are written back after all of them, so it is read as it was
-    /// before, whatever batch ([`refit_batches`]) it was refitted in (the batches' size follows
-    /// the thread count, and the result must not).
-    /// `rendered`: whether the fits' silhouettes are of this shape (not after it changed).
-    fn settle(
-        &self,
-        shape: &[f64],
-        fits: &mut [FrameFit],
-        rendered: bool,
-        progress: Progress,
-        timings: &mut Timings,
-    ) -> Result<(), TrackerError> {
-        let n = fits.len();
-        if !self.settles(n) {
-            return Ok(());
-        }
-        let s = FitSettings {
-            w_smooth: self.opts.fit.w_smooth * self.opts.settle,
-            w_smooth_views: self.opts.fit.w_smooth_views * self.opts.settle,
-            iterations: SETTLE_ITERATIONS,
-            ..self.opts.fit.clone()
-        };
-        let t0 = Instant::now();
-        let mut done = 0;
-        for sweep in 0..SETTLE_SWEEPS {
-            // A refitted frame's silhouettes are of this shape.
-            let rendered = rendered || sweep > 0;
-            for parity in 0..2 {
-                let frames: Vec<usize> = (parity..n).step_by(2).collect();
-                let before: &[FrameFit] = fits;
-                let refitted = refit_batches(
-                    &frames,
-                    ("settling", done, SETTLE_SWEEPS * n),
-                    progress,
-                    |t| self.settle_frame(t, shape, before, rendered, &s),
-                )?;
-                for (&t, r) in frames.iter().zip(refitted) {
-                    fits[t] = FrameFit::new(r, std::mem::take(&mut fits[t].relabelled));
-                }
-                done += frames.len();
-            }
-        }
-        timings.local += t0.elapsed().as_secs_f64();
-        progress("settling", SETTLE_SWEEPS * n, SETTLE_SWEEPS * n);
-        Ok(())
-    }
-
-    /// Frame t of a settling sweep refitted from its pose, anchored by its neighbours;
-    /// `rendered`: whether its silhouettes are of this shape.
-    fn settle_frame(
-        &self,
-        t: usize,
-        shape: &[f64],
-        fits: &[FrameFit],
-        rendered: bool,
-        s: &FitSettings,
-    ) -> fit::FitResult {
-        let n = fits.len();
-        // The neighbours in this frame's limb labels.
-        let after = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[t + 1..=k]);
-        let before = |k: usize| relabel::in_labels_of(&fits[k].pose, &fits[k + 1..=t]);
-        let anchor = match t {
-            0 => kinematics::predict(&after(2), &after(1), 1.0),
-            _ if t == n - 1 => kinematics::predict(&before(t - 2), &before(t - 1), 1.0),
-            _ => smooth::blend(&before(t - 1), &after(t + 1), 0.5),
-        };
-        let prev = (t > 0).then(|| fits[t - 1].views.as_slice());
-        let obs = self.frame_observations(t, prev);
-        let targets = self.targets(t, &obs, Some(&anchor));
-        let seen = rendered.then(|| fits[t].views.clone());
-        fit::fit_seen(self.model, shape, &fits[t].pose, seen, &targets, s, false)
-    }
-
-    /// Whether [`Clip::settle`] refits a track of `n` frames: settling is on, and there are
-    /// neighbours to anchor every frame at.
-    fn settles(&self, n: usize) -> bool {
-        n >= 3 && self.opts.settle > 0.0
-    }
-
     /// [`Clip::pass`] continued from fits `out` of its first frames, up to frame `end`; with
     /// `relabel`, limb pairs are relabelled where that is confirmed ([`Clip::confirm`]).
     #[allow(clippy::too_many_arguments)]
@@ -1233,9 +1147,8 @@ fn refit_batches(
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
 
-/// Sweeps of [`Clip::settle`] over the track, and Levenberg-Marquardt iterations per frame
-/// and sweep (each starts at its fitted pose).
-const SETTLE_SWEEPS: usize = 2;
+/// Levenberg-Marquardt iterations of a frame's refit from a fitted pose: a keyframe's in the
+/// shape refinement, every frame's in the smoothing.
 const SETTLE_ITERATIONS: usize = 4;
 
 /// Frames a monocular clip whose first fit faces away is tracked both ways (as it faces and as

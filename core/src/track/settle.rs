@@ -1,0 +1,312 @@
+//! Settling (issue 6): the whole track solved at once against the images with a smoothness
+//! term, Levenberg-Marquardt on
+//!
+//!   E = Σ_t E_t(p_t) + Σ_t Σ_d (w_td a_td)²,   a_t = p_{t−1} − 2 p_t + p_{t+1},
+//!
+//! every frame's data energy E_t (Eq. 1 with its priors, without the frame-to-frame one)
+//! plus the track's second differences, weighted per DOF as the motion they make in the image
+//! (root translation in pixels, a joint angle at [`LEVER`] of lever arm). Each frame's
+//! linearisation gives its normal equations; the second differences couple frames two apart,
+//! so the joint system is banded (three frames' DOFs wide) and is solved by a banded Cholesky
+//! factorisation. Unlike a filter, the solve smooths a DOF by how weakly the images hold it.
+//! It replaced red-black Gauss-Seidel sweeps of per-frame refits anchored at their
+//! neighbours' midpoint (the same energy, a DOF's second difference at the frame-to-frame
+//! prior's unit weight): on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte
+//! noise, the tracker's smoothing after both) mean joint error 1.091 → 1.027 % of the height,
+//! IoU against the true silhouette 0.925 → 0.928, error jitter 1.336 → 1.167 px; unsmoothed
+//! 1.081 → 1.007 %, 0.933 → 0.933, 3.39 → 1.42 px.
+
+use super::fit::{self, Linearised, ModelView};
+use super::kinematics::apply_step;
+use super::{Clip, FrameFit, Progress, Timings, TrackerError};
+use crate::model::{Pose, POSE_DOFS};
+use nalgebra::{UnitQuaternion, Vector3};
+use rayon::prelude::*;
+use std::time::Instant;
+
+const P: usize = POSE_DOFS;
+
+/// Levenberg-Marquardt iterations of a settling solve.
+const ITERATIONS: usize = 4;
+
+/// Lever arm (metres) at which a joint angle's second difference counts as image motion, about
+/// a limb segment's.
+const LEVER: f64 = 0.3;
+
+impl Clip<'_> {
+    /// Settle the track `fits` of shape `shape` in place; `rendered`: whether the fits'
+    /// silhouettes are of this shape (not after it changed).
+    pub(super) fn settle(
+        &self,
+        shape: &[f64],
+        fits: &mut [FrameFit],
+        rendered: bool,
+        progress: Progress,
+        timings: &mut Timings,
+    ) -> Result<(), TrackerError> {
+        let n = fits.len();
+        if !self.settles(n) {
+            return Ok(());
+        }
+        let t0 = Instant::now();
+        let rest = self.model.rest_shape(shape);
+        let s = &self.opts.fit;
+        let w_frame = if self.views.len() > 1 {
+            s.w_smooth_views
+        } else {
+            s.w_smooth
+        };
+        let scale = fit::pixel_scale(&self.views[0].cam);
+        let unit: [f64; P] = std::array::from_fn(|d| if d < 3 { scale } else { scale * LEVER });
+        // Each frame's features pull the surface under them in the frame before as fitted now;
+        // kept through the solve.
+        let obs: Vec<_> = (0..n)
+            .into_par_iter()
+            .map(|t| self.frame_observations(t, (t > 0).then(|| fits[t - 1].views.as_slice())))
+            .collect();
+        let energy = |t: usize, pose: &Pose, seen: Option<Vec<ModelView>>, jacobian: bool| {
+            let targets = self.targets(t, &obs[t], None);
+            fit::linearised(self.model, &rest, pose, seen, &targets, s, jacobian)
+        };
+        let mut poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
+        let mut lin: Vec<Linearised> = (0..n)
+            .into_par_iter()
+            .map(|t| energy(t, &poses[t], rendered.then(|| fits[t].views.clone()), true))
+            .collect();
+        // The second differences' weights, scaled against each frame's data as the
+        // frame-to-frame prior is (fit::add_priors).
+        let weights = |lin: &[Linearised]| -> Vec<[f64; P]> {
+            let k = self.opts.settle * w_frame;
+            lin.iter().map(|l| unit.map(|u| k * l.data * u)).collect()
+        };
+        let total = |lin: &[Linearised], poses: &[Pose], w: &[[f64; P]]| {
+            lin.iter().map(|l| l.cost).sum::<f64>() + smooth_cost(poses, w)
+        };
+        let mut w = weights(&lin);
+        let mut cost = total(&lin, &poses, &w);
+        let mut mu = 1e-3;
+        let mut done = 0;
+        while done < ITERATIONS && mu <= 1e4 {
+            if !progress("settling", done, ITERATIONS) {
+                return Err(TrackerError::Aborted);
+            }
+            let Some(step) = solve_step(&lin, &poses, &w, mu) else {
+                mu *= 10.0;
+                continue;
+            };
+            let trial: Vec<Pose> = (0..n)
+                .map(|t| apply_step(&poses[t], &step[t * P..(t + 1) * P]))
+                .collect();
+            let tried: Vec<Linearised> = (0..n)
+                .into_par_iter()
+                .map(|t| energy(t, &trial[t], None, false))
+                .collect();
+            done += 1;
+            if total(&tried, &trial, &w) < cost {
+                poses = trial;
+                lin = tried
+                    .into_par_iter()
+                    .enumerate()
+                    .map(|(t, l)| energy(t, &poses[t], Some(l.views), true))
+                    .collect();
+                w = weights(&lin);
+                cost = total(&lin, &poses, &w);
+                mu = (mu * 0.3).max(1e-7);
+            } else {
+                mu *= 10.0;
+            }
+        }
+        for ((f, p), l) in fits.iter_mut().zip(poses).zip(lin) {
+            (f.pose, f.error, f.views) = (p, l.error, l.views);
+        }
+        timings.local += t0.elapsed().as_secs_f64();
+        progress("settling", ITERATIONS, ITERATIONS);
+        Ok(())
+    }
+
+    /// Whether [`Clip::settle`] solves a track of `n` frames: settling is on, and there is a
+    /// second difference to take.
+    pub(super) fn settles(&self, n: usize) -> bool {
+        n >= 3 && self.opts.settle > 0.0
+    }
+}
+
+/// The second difference of `poses` at interior frame t, per DOF; the root rotation's as the
+/// change of its frame-to-frame rotation vector (log R_{t+1} R_tᵀ − log R_t R_{t−1}ᵀ), in
+/// which a left-multiplied step δ ([`apply_step`]) enters linearly (to first order, for the
+/// small rotation between frames).
+fn second_difference(poses: &[Pose], t: usize) -> [f64; P] {
+    let mut a: [f64; P] =
+        std::array::from_fn(|d| poses[t - 1].0[d] - 2.0 * poses[t].0[d] + poses[t + 1].0[d]);
+    let q = |k: usize| poses[k].root_rotation();
+    let turn = |from: UnitQuaternion<f64>, to: UnitQuaternion<f64>| -> Vector3<f64> {
+        (to * from.inverse()).scaled_axis()
+    };
+    let acc = turn(q(t), q(t + 1)) - turn(q(t - 1), q(t));
+    a[3..6].copy_from_slice(acc.as_slice());
+    a
+}
+
+/// Σ over interior frames and DOFs of (w a)².
+fn smooth_cost(poses: &[Pose], w: &[[f64; P]]) -> f64 {
+    (1..poses.len() - 1)
+        .map(|t| {
+            let a = second_difference(poses, t);
+            (0..P).map(|d| (w[t][d] * a[d]).powi(2)).sum::<f64>()
+        })
+        .sum()
+}
+
+/// The Gauss-Newton step of the whole track (frame t's DOFs at t·P..) at Marquardt damping
+/// `mu`: None where the system is not positive definite.
+fn solve_step(lin: &[Linearised], poses: &[Pose], w: &[[f64; P]], mu: f64) -> Option<Vec<f64>> {
+    let n = lin.len();
+    let mut band = Band::new(n * P, 3 * P - 1);
+    let mut rhs = vec![0.0; n * P];
+    for (t, l) in lin.iter().enumerate() {
+        for i in 0..P {
+            for j in 0..=i {
+                band.add(t * P + i, t * P + j, l.h[(i, j)]);
+            }
+            rhs[t * P + i] -= l.g[i];
+        }
+    }
+    // Residual w a of frame t: its row is w (δ_{t−1} − 2 δ_t + δ_{t+1}) in each DOF.
+    const C: [f64; 3] = [1.0, -2.0, 1.0];
+    for (t, wt) in w.iter().enumerate().take(n - 1).skip(1) {
+        let a = second_difference(poses, t);
+        for (d, (&wd, &ad)) in wt.iter().zip(&a).enumerate() {
+            let w2 = wd * wd;
+            for (i, &ci) in C.iter().enumerate() {
+                let r = (t + i - 1) * P + d;
+                rhs[r] -= w2 * ci * ad;
+                for (j, &cj) in C[..=i].iter().enumerate() {
+                    band.add(r, (t + j - 1) * P + d, w2 * ci * cj);
+                }
+            }
+        }
+    }
+    // Damping of the whole diagonal: the data's alone would leave the DOFs the images hardly
+    // see nearly singular against the second differences.
+    for i in 0..n * P {
+        let d = band.at(i, i);
+        band.add(i, i, mu * d + 1e-6);
+    }
+    band.solve(rhs)
+}
+
+/// A symmetric matrix of half-bandwidth `bw` (entries (i, j) with |i − j| ≤ bw), its lower
+/// band stored row by row.
+struct Band {
+    bw: usize,
+    a: Vec<f64>,
+}
+
+impl Band {
+    fn new(n: usize, bw: usize) -> Band {
+        Band {
+            bw,
+            a: vec![0.0; n * (bw + 1)],
+        }
+    }
+
+    fn index(&self, i: usize, j: usize) -> usize {
+        debug_assert!(j <= i && i - j <= self.bw);
+        i * (self.bw + 1) + i - j
+    }
+
+    fn at(&self, i: usize, j: usize) -> f64 {
+        self.a[self.index(i, j)]
+    }
+
+    /// Adds `v` at (i, j), j ≤ i ≤ j + bw.
+    fn add(&mut self, i: usize, j: usize, v: f64) {
+        let k = self.index(i, j);
+        self.a[k] += v;
+    }
+
+    /// x with A x = b, by the Cholesky factorisation A = L Lᵀ in place (L has A's band): None
+    /// where A is not positive definite.
+    fn solve(mut self, mut b: Vec<f64>) -> Option<Vec<f64>> {
+        let (n, bw) = (b.len(), self.bw);
+        for i in 0..n {
+            let k0 = i.saturating_sub(bw);
+            for j in k0..=i {
+                let dot: f64 = (k0..j).map(|k| self.at(i, k) * self.at(j, k)).sum();
+                let v = self.at(i, j) - dot;
+                let ij = self.index(i, j);
+                if i == j {
+                    if !(v > 0.0 && v.is_finite()) {
+                        return None;
+                    }
+                    self.a[ij] = v.sqrt();
+                } else {
+                    self.a[ij] = v / self.at(j, j);
+                }
+            }
+        }
+        for i in 0..n {
+            let dot: f64 = (i.saturating_sub(bw)..i)
+                .map(|k| self.at(i, k) * b[k])
+                .sum();
+            b[i] = (b[i] - dot) / self.at(i, i);
+        }
+        for i in (0..n).rev() {
+            let dot: f64 = (i + 1..(i + bw + 1).min(n))
+                .map(|k| self.at(k, i) * b[k])
+                .sum();
+            b[i] = (b[i] - dot) / self.at(i, i);
+        }
+        Some(b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn banded_cholesky_solves_a_banded_system() {
+        let (n, bw) = (40, 5);
+        let dense = nalgebra::DMatrix::from_fn(n, n, |i, j| match i.abs_diff(j) {
+            0 => 6.0 + (i % 3) as f64,
+            d if d <= bw => 1.0 / (1.0 + d as f64) + 0.05 * (i + j) as f64 / n as f64,
+            _ => 0.0,
+        });
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        let mut band = Band::new(n, bw);
+        for i in 0..n {
+            for j in i.saturating_sub(bw)..=i {
+                band.add(i, j, dense[(i, j)]);
+            }
+        }
+        let x = band.solve(b.clone()).expect("positive definite");
+        let r = &dense * nalgebra::DVector::from_vec(x) - nalgebra::DVector::from_vec(b);
+        assert!(r.norm() < 1e-10, "residual {}", r.norm());
+    }
+
+    #[test]
+    fn banded_cholesky_refuses_an_indefinite_matrix() {
+        let mut band = Band::new(3, 1);
+        for (i, v) in [1.0, -1.0, 1.0].into_iter().enumerate() {
+            band.add(i, i, v);
+        }
+        assert!(band.solve(vec![1.0; 3]).is_none());
+    }
+
+    #[test]
+    fn second_difference_of_a_steady_turn_is_none() {
+        let poses: Vec<Pose> = (0..3)
+            .map(|k| {
+                let mut p = Pose::standing();
+                p.0[0] = 0.1 * k as f64;
+                let r = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.3 * k as f64, 0.0))
+                    * UnitQuaternion::from_scaled_axis(Vector3::new(0.2, 0.0, 0.0));
+                p.0[3..6].copy_from_slice(r.scaled_axis().as_slice());
+                p
+            })
+            .collect();
+        let a = second_difference(&poses, 1);
+        assert!(a.iter().all(|v| v.abs() < 1e-12), "{a:?}");
+    }
+}
