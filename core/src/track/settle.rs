@@ -69,9 +69,16 @@ impl Clip<'_> {
             fit::linearised(self.model, &rest, pose, seen, &targets, s, jacobian)
         };
         let mut poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-        let mut lin: Vec<Linearised> = (0..n)
+        // The fits' silhouettes are taken, not copied (they are written back at the end; an
+        // aborted track is dropped).
+        let seen: Vec<Option<Vec<ModelView>>> = fits
+            .iter_mut()
+            .map(|f| rendered.then(|| std::mem::take(&mut f.views)))
+            .collect();
+        let mut lin: Vec<Linearised> = seen
             .into_par_iter()
-            .map(|t| energy(t, &poses[t], rendered.then(|| fits[t].views.clone()), true))
+            .enumerate()
+            .map(|(t, seen)| energy(t, &poses[t], seen, true))
             .collect();
         // The second differences' weights, scaled against each frame's data as the
         // frame-to-frame prior is (fit::add_priors).
