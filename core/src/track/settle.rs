@@ -14,7 +14,8 @@
 //! prior's unit weight): on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte
 //! noise, the tracker's smoothing after both) mean joint error 1.091 → 1.027 % of the height,
 //! IoU against the true silhouette 0.925 → 0.928, error jitter 1.336 → 1.167 px; unsmoothed
-//! 1.081 → 1.007 %, 0.933 → 0.933, 3.39 → 1.42 px.
+//! 1.081 → 1.007 %, 0.933 → 0.933, 3.39 → 1.42 px; on 21 others (seeds 15–21, smoothed)
+//! 1.224 → 1.181 %, 0.933 → 0.934, 1.333 → 1.191 px.
 
 use super::fit::{self, Linearised, ModelView};
 use super::kinematics::apply_step;
