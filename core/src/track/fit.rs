@@ -62,6 +62,17 @@ pub struct FitSettings {
     pub max_distance: f64,
 }
 
+impl FitSettings {
+    /// The frame-to-frame smoothness weight for a frame seen in `views` views.
+    pub fn w_frame(&self, views: usize) -> f64 {
+        if views > 1 {
+            self.w_smooth_views
+        } else {
+            self.w_smooth
+        }
+    }
+}
+
 impl Default for FitSettings {
     fn default() -> Self {
         FitSettings {
@@ -181,6 +192,16 @@ impl Normal {
         self.cost += o.cost;
         self.sil_sq += o.sil_sq;
         self.sil_n += o.sil_n;
+    }
+
+    /// √ of the count of silhouette residuals: the priors' scale against the data.
+    fn data_scale(&self) -> f64 {
+        (self.sil_n.max(1) as f64).sqrt()
+    }
+
+    /// RMS silhouette residual (pixels).
+    fn silhouette_rms(&self) -> f64 {
+        (self.sil_sq / self.sil_n.max(1) as f64).sqrt()
     }
 
     /// Adds residual r with Jacobian row j: g += j r and the lower triangle of H += j jᵀ
@@ -511,13 +532,9 @@ fn add_priors(
         return;
     };
     let scale = pixel_scale(first.cam);
-    let data = (ne.sil_n.max(1) as f64).sqrt();
+    let data = ne.data_scale();
     if let Some(prev) = first.previous {
-        let w_smooth = if targets.len() > 1 {
-            s.w_smooth_views
-        } else {
-            s.w_smooth
-        };
+        let w_smooth = s.w_frame(targets.len());
         let root = root_turn(pose, prev);
         for d in 0..POSE_DOFS {
             // Root translation in pixels, at a third of the angular weight.
@@ -560,7 +577,7 @@ pub fn pixel_scale(cam: &Camera) -> f64 {
 }
 
 /// A frame's energy at `pose` (shape fixed), linearised over the pose DOFs: the solve over
-/// many frames at once of [`super::window`] adds them up.
+/// many frames at once of settling (`super::settle`) adds them up.
 pub struct Linearised {
     /// Gauss-Newton normal matrix and gradient (empty without the Jacobians), and cost.
     pub h: DMatrix<f64>,
@@ -587,8 +604,8 @@ pub fn linearised(
 ) -> Linearised {
     let (ne, views) = linearise(model, rest, &[], pose, seen, targets, s, false, jacobian);
     Linearised {
-        data: (ne.sil_n.max(1) as f64).sqrt(),
-        error: (ne.sil_sq / ne.sil_n.max(1) as f64).sqrt(),
+        data: ne.data_scale(),
+        error: ne.silhouette_rms(),
         h: ne.h,
         g: ne.g,
         cost: ne.cost,
@@ -766,7 +783,7 @@ pub fn fit_seen(
             }
         }
     }
-    let error = (ne.sil_sq / ne.sil_n.max(1) as f64).sqrt();
+    let error = ne.silhouette_rms();
     FitResult {
         pose,
         shape,

@@ -52,11 +52,7 @@ impl Clip<'_> {
         let t0 = Instant::now();
         let rest = self.model.rest_shape(shape);
         let s = &self.opts.fit;
-        let w_frame = if self.views.len() > 1 {
-            s.w_smooth_views
-        } else {
-            s.w_smooth
-        };
+        let w_frame = s.w_frame(self.views.len());
         let scale = fit::pixel_scale(&self.views[0].cam);
         let unit: [f64; P] = std::array::from_fn(|d| if d < 3 { scale } else { scale * LEVER });
         // Each frame's features pull the surface under them in the frame before as fitted now;
