@@ -1005,7 +1005,7 @@ impl Clip<'_> {
                 &mut poses,
                 &keys,
                 &shape,
-                SETTLE_ITERATIONS,
+                REFIT_ITERATIONS,
                 progress,
                 timings,
             )?;
@@ -1124,32 +1124,12 @@ fn pins_by_frame(
     Ok(out)
 }
 
-/// `refit(t)` for each frame of `frames`, side by side in batches between progress reports
-/// (and abort checks) of `stage`, `done` of `total` before them; the fits in `frames`' order.
-fn refit_batches(
-    frames: &[usize],
-    (stage, done, total): (&str, usize, usize),
-    progress: Progress,
-    refit: impl Fn(usize) -> fit::FitResult + Sync,
-) -> Result<Vec<fit::FitResult>, TrackerError> {
-    use rayon::prelude::*;
-    let batch = 8 * rayon::current_num_threads();
-    let mut out = Vec::with_capacity(frames.len());
-    for run in frames.chunks(batch) {
-        if !progress(stage, done + out.len(), total) {
-            return Err(TrackerError::Aborted);
-        }
-        out.par_extend(run.par_iter().map(|&t| refit(t)));
-    }
-    Ok(out)
-}
-
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
 
 /// Levenberg-Marquardt iterations of a frame's refit from a fitted pose: a keyframe's in the
 /// shape refinement, every frame's in the smoothing.
-const SETTLE_ITERATIONS: usize = 4;
+const REFIT_ITERATIONS: usize = 4;
 
 /// Frames a monocular clip whose first fit faces away is tracked both ways (as it faces and as
 /// its depth mirror) before the better is kept, and the share by which the features must fit

@@ -14,10 +14,9 @@
 //! [`TrackOptions::smoothing`]: super::TrackOptions::smoothing
 
 use super::fit::{self, FitSettings};
-use super::{
-    refit_batches, smooth, Clip, FrameFit, Progress, Timings, TrackerError, SETTLE_ITERATIONS,
-};
+use super::{smooth, Clip, FrameFit, Progress, Timings, TrackerError, REFIT_ITERATIONS};
 use crate::model::Pose;
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// Weight of a refit's pull to its filtered pose, in units of the frame-to-frame smoothness
@@ -49,20 +48,29 @@ impl Clip<'_> {
         let s = FitSettings {
             w_smooth: self.opts.fit.w_smooth * PULL,
             w_smooth_views: self.opts.fit.w_smooth_views * PULL,
-            iterations: SETTLE_ITERATIONS,
+            iterations: REFIT_ITERATIONS,
             ..self.opts.fit.clone()
         };
         let t0 = Instant::now();
         // Each refit reads the previous frame's fit (its features' surface points), not the
-        // previous refit, so every frame is refitted side by side.
-        let frames: Vec<usize> = (0..n).collect();
+        // previous refit, so every frame is refitted side by side, in batches between
+        // progress reports (and abort checks).
         let settled: &[FrameFit] = fits;
-        let refitted = refit_batches(&frames, ("smoothing", 0, n), progress, |t| {
+        let refit = |t: usize| {
             let prev = (t > 0).then(|| settled[t - 1].views.as_slice());
             let obs = self.frame_observations(t, prev);
             let targets = self.targets(t, &obs, Some(&anchors[t]));
             fit::fit_seen(self.model, shape, &anchors[t], None, &targets, &s, false)
-        })?;
+        };
+        let batch = 8 * rayon::current_num_threads();
+        let mut refitted = Vec::with_capacity(n);
+        while refitted.len() < n {
+            if !progress("smoothing", refitted.len(), n) {
+                return Err(TrackerError::Aborted);
+            }
+            let run = refitted.len()..(refitted.len() + batch).min(n);
+            refitted.par_extend(run.into_par_iter().map(refit));
+        }
         for (f, r) in fits.iter_mut().zip(refitted) {
             *f = FrameFit::new(r, std::mem::take(&mut f.relabelled));
         }
