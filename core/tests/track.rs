@@ -535,9 +535,10 @@ fn the_track_does_not_depend_on_the_thread_count() {
 /// refit jitters less than the filter and fits closer (joint error and IoU against the
 /// truth). A re-track's frames are smoothed so too. Against the settled track unsmoothed it
 /// no longer gains here: since settling is one solve over the track, that jitters 1.19 px
-/// (2.23 before), and the smoothing raises the jitter to 1.73 px and the joint error by 11 %
-/// (0.758 → 0.840 %; the filter alone: 2.14 px, 0.858 %). On walks it still halves the
-/// jitter at the same joint error (README, "Temporal smoothing").
+/// (2.23 before), and the smoothing raises the jitter to 1.45 px and the joint error by 7 %
+/// (0.758 → 0.814 %; the filter alone: 2.14 px, 0.858 %; with the knees filtered too, 1.73 px
+/// and 0.840 %). On walks it still halves the jitter at the same joint error (README,
+/// "Temporal smoothing").
 #[test]
 fn smoothing_refits_the_filtered_track_to_the_images() {
     use bodyreshape_core::eval::{evaluate, jitter};

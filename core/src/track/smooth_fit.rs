@@ -4,7 +4,8 @@
 //! smoothness prior anchored there at [`PULL`] times the frame-to-frame weight, so the fit
 //! takes back what the filter got wrong and the images support (a limb's swing the filter
 //! rounded off) but not the frame-to-frame noise the filter removed; the refitted track is
-//! filtered again, at [`AFTER`] σ. Filtering alone rounds off a gait's fast turns, which the
+//! filtered again, at [`AFTER`] σ. Both filters leave the knees as settled ([`UNFILTERED`]).
+//! Filtering alone rounds off a gait's fast turns, which the
 //! refit restores: on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte noise)
 //! against the filter alone at σ = 1.75, mean joint error 1.106 → 1.091 % of the height, IoU
 //! against the true silhouette 0.918 → 0.925, error jitter 1.466 → 1.336 px, frames with
@@ -87,12 +88,31 @@ impl Clip<'_> {
     }
 }
 
-/// The poses of `fits` filtered at `sigma`. In each frame's own limb labels: where a monocular
-/// pass relabelled a limb pair (`relabel`) the two labellings' poses blend over a few frames.
-/// Filtered in the first frame's labels instead (the relabelled pairs swapped back), the 42
-/// clips' error jitter rose to 2.029 px: a relabel there mostly exchanged a pair seen side
-/// by side (hip abduction on a turn) while the knees kept their labels.
+/// The DOFs the filter leaves as settled: the knees. A knee's flexion turns sharply where the
+/// leg leaves and meets the ground, which a filter rounds off, and the silhouette sees a bent
+/// knee well, so the settling solve's image-weighted smoothness is enough for it. On 42
+/// synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte noise), against filtering them
+/// too: mean joint error 1.027 → 1.014 % of the height, IoU against the true silhouette
+/// 0.928 → 0.930, error jitter 1.167 → 1.089 px, frames with IoU below 0.85 33 → 19 (joint
+/// error lower on 38 clips, IoU higher on 39, jitter lower on 29; the jogs gain most, 1.875 →
+/// 1.664 px); on 21 others (seeds 15–21) 1.181 → 1.171 %, 0.934 → 0.936, 1.191 → 1.159 px.
+/// Leaving the hips or the elbows unfiltered too was worse on walks (4 walks and 4 jogs).
+const UNFILTERED: [&str; 2] = ["l_knee", "r_knee"];
+
+/// The poses of `fits` filtered at `sigma`, the [`UNFILTERED`] DOFs kept. In each frame's own
+/// limb labels: where a monocular pass relabelled a limb pair (`relabel`) the two labellings'
+/// poses blend over a few frames. Filtered in the first frame's labels instead (the
+/// relabelled pairs swapped back), the 42 clips' error jitter rose to 2.029 px: a relabel
+/// there mostly exchanged a pair seen side by side (hip abduction on a turn) while the knees
+/// kept their labels.
 fn filtered(fits: &[FrameFit], sigma: f64) -> Vec<Pose> {
     let poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-    smooth::smooth_run(&poses, sigma)
+    let mut out = smooth::smooth_run(&poses, sigma);
+    for (o, p) in out.iter_mut().zip(&poses) {
+        for name in UNFILTERED {
+            let d = Pose::dof(name).expect("known DOF");
+            o.0[d] = p.0[d];
+        }
+    }
+    out
 }
