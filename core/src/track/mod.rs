@@ -1345,7 +1345,8 @@ fn run(
     }
     clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
     let shape = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
-    clip.smooth(&shape, &mut fits, progress, &mut timings)?;
+    let settled = clip.settles(fits.len());
+    clip.smooth(&shape, &mut fits, settled, progress, &mut timings)?;
     let cams = clip.views.iter().map(|v| v.cam.clone()).collect();
     let mut track = Track::new(model.hash(), cams, shape, frame_rate);
     track.first_frame = first_frame;

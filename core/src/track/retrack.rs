@@ -250,7 +250,7 @@ impl Run<'_> {
                 relabelled: Vec::new(),
             })
             .collect();
-        clip.smooth(shape, &mut fits, self.progress, timings)?;
+        clip.smooth(shape, &mut fits, false, self.progress, timings)?;
         for (k, (ft, f)) in fitted.iter_mut().zip(&fits).enumerate() {
             *ft = clip.frame_track(k, f, ft.frame);
         }

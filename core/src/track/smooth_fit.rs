@@ -4,7 +4,8 @@
 //! smoothness prior anchored there at [`PULL`] times the frame-to-frame weight, so the fit
 //! takes back what the filter got wrong and the images support (a limb's swing the filter
 //! rounded off) but not the frame-to-frame noise the filter removed; the refitted track is
-//! filtered again, at [`AFTER`] σ. Both filters leave the knees as settled ([`UNFILTERED`]).
+//! filtered again, at [`AFTER`] σ. Both filters leave a settled track's knees as they are
+//! ([`UNFILTERED`]).
 //! Filtering alone rounds off a gait's fast turns, which the
 //! refit restores: on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte noise)
 //! against the filter alone at σ = 1.75, mean joint error 1.106 → 1.091 % of the height, IoU
@@ -32,11 +33,14 @@ const PULL: f64 = 20.0;
 const AFTER: f64 = 4.0 / 7.0;
 
 impl Clip<'_> {
-    /// Smooth the settled track `fits` of shape `shape` in place (nothing at σ = 0).
+    /// Smooth the track `fits` of shape `shape` in place (nothing at σ = 0); `settled`:
+    /// whether [`Clip::settle`] solved it (a re-track's frames are not settled, and the
+    /// filters smooth their knees too).
     pub(super) fn smooth(
         &self,
         shape: &[f64],
         fits: &mut [FrameFit],
+        settled: bool,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
@@ -45,7 +49,8 @@ impl Clip<'_> {
             return Ok(());
         }
         let n = fits.len();
-        let anchors = filtered(fits, sigma);
+        let kept: &[&str] = if settled { &UNFILTERED } else { &[] };
+        let anchors = filtered(fits, sigma, kept);
         let s = FitSettings {
             w_smooth: self.opts.fit.w_smooth * PULL,
             w_smooth_views: self.opts.fit.w_smooth_views * PULL,
@@ -78,7 +83,7 @@ impl Clip<'_> {
         // The fit error and silhouettes stay the refit's (the track file's fit error and
         // confidence): the last filter moves the joints by 0.05–0.22 px on average (walk 1,
         // jogs 1 and 2, turn 1; at most 0.75–5.8 px, one joint of one frame).
-        let poses = filtered(fits, AFTER * sigma);
+        let poses = filtered(fits, AFTER * sigma, kept);
         for (f, p) in fits.iter_mut().zip(poses) {
             f.pose = p;
         }
@@ -88,7 +93,7 @@ impl Clip<'_> {
     }
 }
 
-/// The DOFs the filter leaves as settled: the knees. A knee's flexion turns sharply where the
+/// The DOFs the filters leave as settled: the knees. A knee's flexion turns sharply where the
 /// leg leaves and meets the ground, which a filter rounds off, and the silhouette sees a bent
 /// knee well, so the settling solve's image-weighted smoothness is enough for it. On 42
 /// synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte noise), against filtering them
@@ -99,17 +104,17 @@ impl Clip<'_> {
 /// Leaving the hips or the elbows unfiltered too was worse on walks (4 walks and 4 jogs).
 const UNFILTERED: [&str; 2] = ["l_knee", "r_knee"];
 
-/// The poses of `fits` filtered at `sigma`, the [`UNFILTERED`] DOFs kept. In each frame's own
+/// The poses of `fits` filtered at `sigma`, the DOFs named in `kept` kept. In each frame's own
 /// limb labels: where a monocular pass relabelled a limb pair (`relabel`) the two labellings'
 /// poses blend over a few frames. Filtered in the first frame's labels instead (the
 /// relabelled pairs swapped back), the 42 clips' error jitter rose to 2.029 px: a relabel
 /// there mostly exchanged a pair seen side by side (hip abduction on a turn) while the knees
 /// kept their labels.
-fn filtered(fits: &[FrameFit], sigma: f64) -> Vec<Pose> {
+fn filtered(fits: &[FrameFit], sigma: f64, kept: &[&str]) -> Vec<Pose> {
     let poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
     let mut out = smooth::smooth_run(&poses, sigma);
     for (o, p) in out.iter_mut().zip(&poses) {
-        for name in UNFILTERED {
+        for &name in kept {
             let d = Pose::dof(name).expect("known DOF");
             o.0[d] = p.0[d];
         }
