@@ -5,10 +5,9 @@
 //! takes back what the filter got wrong and the images support (a limb's swing the filter
 //! rounded off) but not the frame-to-frame noise the filter removed; the refitted track is
 //! filtered again, at [`AFTER`] σ. Both filters leave a settled track's knees as they are
-//! ([`UNFILTERED`]).
-//! Filtering alone rounds off a gait's fast turns, which the
-//! refit restores: on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte noise)
-//! against the filter alone at σ = 1.75, mean joint error 1.106 → 1.091 % of the height, IoU
+//! ([`UNFILTERED`]). Filtering alone rounds off a gait's fast turns, which the refit restores:
+//! on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte noise) against the
+//! filter alone at σ = 1.75, mean joint error 1.106 → 1.091 % of the height, IoU
 //! against the true silhouette 0.918 → 0.925, error jitter 1.466 → 1.336 px, frames with
 //! IoU below 0.85: 111 → 40 (joint error lower on 41 clips, IoU higher on all 42); on 21
 //! others (seeds 15–21) 1.234 → 1.224 %, 0.928 → 0.933, 1.418 → 1.333 px, 23 → 8 frames.
@@ -49,8 +48,14 @@ impl Clip<'_> {
             return Ok(());
         }
         let n = fits.len();
-        let kept: &[&str] = if settled { &UNFILTERED } else { &[] };
-        let anchors = filtered(fits, sigma, kept);
+        let kept: Vec<usize> = if settled {
+            UNFILTERED
+                .map(|name| Pose::dof(name).expect("known DOF"))
+                .to_vec()
+        } else {
+            Vec::new()
+        };
+        let anchors = filtered(fits, sigma, &kept);
         let s = FitSettings {
             w_smooth: self.opts.fit.w_smooth * PULL,
             w_smooth_views: self.opts.fit.w_smooth_views * PULL,
@@ -61,9 +66,9 @@ impl Clip<'_> {
         // Each refit reads the previous frame's fit (its features' surface points), not the
         // previous refit, so every frame is refitted side by side, in batches between
         // progress reports (and abort checks).
-        let settled: &[FrameFit] = fits;
+        let before: &[FrameFit] = fits;
         let refit = |t: usize| {
-            let prev = (t > 0).then(|| settled[t - 1].views.as_slice());
+            let prev = (t > 0).then(|| before[t - 1].views.as_slice());
             let obs = self.frame_observations(t, prev);
             let targets = self.targets(t, &obs, Some(&anchors[t]));
             fit::fit_seen(self.model, shape, &anchors[t], None, &targets, &s, false)
@@ -83,7 +88,7 @@ impl Clip<'_> {
         // The fit error and silhouettes stay the refit's (the track file's fit error and
         // confidence): the last filter moves the joints by 0.05–0.22 px on average (walk 1,
         // jogs 1 and 2, turn 1; at most 0.75–5.8 px, one joint of one frame).
-        let poses = filtered(fits, AFTER * sigma, kept);
+        let poses = filtered(fits, AFTER * sigma, &kept);
         for (f, p) in fits.iter_mut().zip(poses) {
             f.pose = p;
         }
@@ -104,18 +109,17 @@ impl Clip<'_> {
 /// Leaving the hips or the elbows unfiltered too was worse on walks (4 walks and 4 jogs).
 const UNFILTERED: [&str; 2] = ["l_knee", "r_knee"];
 
-/// The poses of `fits` filtered at `sigma`, the DOFs named in `kept` kept. In each frame's own
+/// The poses of `fits` filtered at `sigma`, the DOFs `kept` (indices) kept. In each frame's own
 /// limb labels: where a monocular pass relabelled a limb pair (`relabel`) the two labellings'
 /// poses blend over a few frames. Filtered in the first frame's labels instead (the
 /// relabelled pairs swapped back), the 42 clips' error jitter rose to 2.029 px: a relabel
 /// there mostly exchanged a pair seen side by side (hip abduction on a turn) while the knees
 /// kept their labels.
-fn filtered(fits: &[FrameFit], sigma: f64, kept: &[&str]) -> Vec<Pose> {
+fn filtered(fits: &[FrameFit], sigma: f64, kept: &[usize]) -> Vec<Pose> {
     let poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
     let mut out = smooth::smooth_run(&poses, sigma);
     for (o, p) in out.iter_mut().zip(&poses) {
-        for &name in kept {
-            let d = Pose::dof(name).expect("known DOF");
+        for &d in kept {
             o.0[d] = p.0[d];
         }
     }
