@@ -5,9 +5,13 @@
 //! tracked again backward, from the good frame after it, and the frames from where the
 //! backward run is better to the stretch's end take its fits, if that lowers their XOR (and
 //! pins' cost) clearly. The backward run is a pass over the reversed clip (the feature
-//! trajectories run backward), with relabelling.
+//! trajectories run backward), with relabelling. A pass that jumps between two frames (a limb
+//! pair relabelled, a limb angle changed by more than [`LIMB_JUMP`]) was wrong on one side of
+//! the jump, often the side before it, where the fit had not yet found its way back, and its
+//! XOR there need not stand out: the [`BEFORE_JUMP`] frames before a jump are a stretch too.
 
 use super::{relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
+use crate::model::{Pose, POSE_DOFS};
 use crate::track::mask::Mask;
 use std::time::Instant;
 
@@ -22,6 +26,16 @@ const BEYOND: usize = 4;
 const GAIN: f64 = 0.01;
 /// A root turn between neighbouring frames that no motion makes (radians): a jump.
 const JUMP: f64 = std::f64::consts::FRAC_PI_4;
+/// A limb angle's change between neighbouring frames (radians) that marks the pass's jump.
+const LIMB_JUMP: f64 = 0.8;
+/// Frames before a jump tracked again backward from it. On 42 synthetic clips (walk / jog /
+/// turn, seeds 1–14, 1.5 px matte noise) mean joint error 1.014 → 0.978 % of the height, IoU
+/// against the true silhouette 0.930 → 0.932, error jitter 1.089 → 1.032 px, frames with IoU
+/// below 0.85 19 → 8 (jog 2 1.311 → 0.732 %: its knees were on the wrong legs up to the
+/// frame a relabelling put them right); on 21 others (seeds 15–21) 1.171 → 1.140 %, 0.936 →
+/// 0.937, 1.159 → 1.086 px, 7 → 4 frames. The tennis clip fell, 0.727 → 0.697 (the mean of 5
+/// orderings of it 0.610 → 0.605).
+const BEFORE_JUMP: usize = 6;
 
 impl Clip<'_> {
     /// Track `fits` (a pass over this one-view clip) with its bad stretches repaired by
@@ -40,7 +54,8 @@ impl Clip<'_> {
         let mut xor: Vec<f64> = (0..n)
             .map(|t| self.xor_score(&rest, &fits[t].pose, t))
             .collect();
-        let stretches = bad_stretches(&xor, &(0..n).map(area).collect::<Vec<_>>());
+        let areas: Vec<f64> = (0..n).map(area).collect();
+        let stretches = joined([bad_stretches(&xor, &areas), before_jumps(&fits)].concat());
         if stretches.is_empty() {
             timings.repair += t0.elapsed().as_secs_f64();
             return Ok(fits);
@@ -148,11 +163,38 @@ fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
     let mut sorted = shares.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
+    joined(
+        (0..shares.len())
+            .filter(|&t| shares[t] > median + BAD)
+            .map(|t| (t, t))
+            .collect(),
+    )
+}
+
+/// The stretches of [`BEFORE_JUMP`] frames before each frame where the pass `fits` jumps: a
+/// limb pair relabelled there, or a limb angle (shoulders to knees) changed by more than
+/// [`LIMB_JUMP`].
+fn before_jumps(fits: &[FrameFit]) -> Vec<(usize, usize)> {
+    let limbs = Pose::dof("l_shoulder.x").expect("known DOF")..POSE_DOFS;
+    (1..fits.len())
+        .filter(|&t| {
+            let (a, b) = (&fits[t - 1].pose, &fits[t].pose);
+            !fits[t].relabelled.is_empty()
+                || limbs.clone().any(|d| (b.0[d] - a.0[d]).abs() > LIMB_JUMP)
+        })
+        .map(|t| (t.saturating_sub(BEFORE_JUMP), t - 1))
+        .collect()
+}
+
+/// `stretches` as one ascending list, those at most [`GAP`] frames apart (or overlapping)
+/// joined.
+fn joined(mut stretches: Vec<(usize, usize)>) -> Vec<(usize, usize)> {
+    stretches.sort_unstable();
     let mut out: Vec<(usize, usize)> = Vec::new();
-    for t in (0..shares.len()).filter(|&t| shares[t] > median + BAD) {
+    for (a, b) in stretches {
         match out.last_mut() {
-            Some(s) if t - s.1 <= GAP + 1 => s.1 = t,
-            _ => out.push((t, t)),
+            Some(s) if a <= s.1 + GAP + 1 => s.1 = s.1.max(b),
+            _ => out.push((a, b)),
         }
     }
     out
@@ -162,7 +204,35 @@ fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
 mod tests {
     use super::super::{fit, testing};
     use super::*;
-    use crate::model::Pose;
+
+    /// The frames before a jump (a limb angle past the limit, or a relabelled pair) become
+    /// stretches, merged with the XOR's where they are at most GAP frames apart; a steady
+    /// swing of just under the limit per frame is none.
+    #[test]
+    fn the_frames_before_a_jump_are_a_stretch() {
+        let fit = |elbow: f64, relabelled: Vec<usize>| {
+            let mut pose = Pose::standing();
+            pose.0[Pose::dof("r_elbow").unwrap()] = elbow;
+            FrameFit {
+                pose,
+                error: 0.0,
+                views: Vec::new(),
+                relabelled,
+            }
+        };
+        let mut fits: Vec<FrameFit> = (0..30)
+            .map(|t| fit(0.2 + 0.79 * (t % 2) as f64, vec![]))
+            .collect();
+        assert!(before_jumps(&fits).is_empty());
+        fits[10] = fit(1.99, vec![]);
+        fits[25].relabelled = vec![2];
+        let jumps = before_jumps(&fits);
+        assert_eq!(jumps, vec![(4, 9), (5, 10), (19, 24)]);
+        assert_eq!(
+            joined([vec![(12, 13), (28, 29)], jumps].concat()),
+            vec![(4, 13), (19, 24), (28, 29)]
+        );
+    }
 
     /// A walk (1.5 px matte noise) whose first frames were fitted from a start turned 90° away
     /// (as a first fit can be): the repair tracks them again backward from the good frame
