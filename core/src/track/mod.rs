@@ -1135,8 +1135,10 @@ const REFIT_ITERATIONS: usize = 4;
 /// its depth mirror) before the better is kept, and the share by which the features must fit
 /// the run facing away better for it to be kept: the evidence is weak (on synthetic jogs, walks
 /// and turns, right turns-round won by 13–39 %, 9.6 % on the unit test's clip, and a wrong one
-/// by 2.7 %), and ties go to facing the camera, as at the first frame.
-const DEPTH_PROBE_FRAMES: usize = 12;
+/// by 2.7 %), and ties go to facing the camera, as at the first frame. Over 12 frames a jog
+/// (seed 1, 0.75 px matte noise) fitted its wrong run 6.4 % better, over 24 frames 21 % worse
+/// (frames 6–12 favour the wrong run, 12–24 the right one by half).
+const DEPTH_PROBE_FRAMES: usize = 24;
 const DEPTH_SWITCH_MARGIN: f64 = 0.05;
 
 /// Whether a run's [`Clip::depth_cost`] `a` beats its depth mirror's `b` by
@@ -1392,53 +1394,63 @@ mod tests {
     /// A monocular jog (seed 1, 640×360, 54° from facing the camera) started from the depth
     /// mirror of its true first pose (the same silhouette, facing away) comes out of the probe
     /// facing the true way, told by the features alone: without it, the mirror's start is kept
-    /// at about 10 % of the height of mean joint error. Started from the truth, which faces the
-    /// camera, there is nothing to probe.
+    /// at about 10 % of the height of mean joint error. At 1.5 and 0.75 px of matte noise, with
+    /// the mean shape the tracker probes with. (From this exact mirror a 12-frame probe turns
+    /// it round too; from the first frame's fit at 0.75 px, in `bodyreshape track`, it did
+    /// not.) Started from the truth, which faces the camera, there is nothing to probe.
     #[test]
     fn the_features_turn_a_clip_started_facing_away_round() {
         let model = crate::model::committed();
-        let (w, h, n) = (640, 360, DEPTH_PROBE_FRAMES);
-        let synth = SynthOptions {
-            motion: Motion::Jog,
-            frames: n,
-            width: w,
-            height: h,
-            mask_noise: 1.5,
-            ..Default::default()
-        };
-        let scene = Scene::new(model, &synth).unwrap();
-        let inputs = testing::Inputs::new(&scene);
-        let (clip, cam) = (inputs.clip(model), &inputs.cam);
-        let rest = model.rest_shape(&scene.shape);
-        let height = init::matte_extent(&inputs.mattes[0])
-            .map(|(b, _)| b[3] - b[1])
-            .unwrap();
-        // Mean 2D joint error of a run against the truth, % of the body's height.
-        let error = |run: &[FrameFit]| {
-            let mut sum = 0.0;
-            for (t, f) in run.iter().enumerate() {
-                let mut scratch = Vec::new();
-                let got = model.pose_rest(&f.pose, &rest, &mut scratch);
-                let want = model.pose_rest(&scene.pose(t), &rest, &mut scratch);
-                for (a, b) in got.iter().zip(&want) {
-                    let (a, b) = (cam.project(*a), cam.project(*b));
-                    sum += (a[0] - b[0]).hypot(a[1] - b[1]);
+        let (w, h, n) = (640, 360, 2 * DEPTH_PROBE_FRAMES);
+        // The tracker probes with the mean shape, before the shape is solved.
+        let mean = vec![0.0; model.shape_count()];
+        let fitted = model.rest_shape(&mean);
+        for mask_noise in [1.5, 0.75] {
+            let synth = SynthOptions {
+                motion: Motion::Jog,
+                frames: n,
+                width: w,
+                height: h,
+                mask_noise,
+                ..Default::default()
+            };
+            let scene = Scene::new(model, &synth).unwrap();
+            let inputs = testing::Inputs::new(&scene);
+            let (clip, cam) = (inputs.clip(model), &inputs.cam);
+            let rest = model.rest_shape(&scene.shape);
+            let height = init::matte_extent(&inputs.mattes[0])
+                .map(|(b, _)| b[3] - b[1])
+                .unwrap();
+            // Mean 2D joint error of a run against the truth, % of the body's height.
+            let error = |run: &[FrameFit]| {
+                let mut sum = 0.0;
+                for (t, f) in run.iter().enumerate() {
+                    let mut scratch = Vec::new();
+                    let got = model.pose_rest(&f.pose, &fitted, &mut scratch);
+                    let want = model.pose_rest(&scene.pose(t), &rest, &mut scratch);
+                    for (a, b) in got.iter().zip(&want) {
+                        let (a, b) = (cam.project(*a), cam.project(*b));
+                        sum += (a[0] - b[0]).hypot(a[1] - b[1]);
+                    }
                 }
-            }
-            100.0 * sum / (run.len() * JOINT_COUNT) as f64 / height
-        };
-        let truth = scene.pose(0);
-        let mut timings = Timings::default();
-        let go = |_: &str, _: usize, _: usize| true;
-        let kept = clip.resolve_depth(&scene.shape, &truth, &go, &mut timings);
-        assert!(kept.unwrap().is_empty());
-        let mirror = init::depth_mirror(&rest, &truth);
-        let run = clip
-            .resolve_depth(&scene.shape, &mirror, &go, &mut timings)
-            .unwrap();
-        assert_eq!(run.len(), n);
-        let e = error(&run);
-        println!("started from the depth mirror: mean joint error {e:.2} % of height");
-        assert!(e < 5.0, "started from the depth mirror: {e:.2} % of height");
+                100.0 * sum / (run.len() * JOINT_COUNT) as f64 / height
+            };
+            let truth = scene.pose(0);
+            let mut timings = Timings::default();
+            let go = |_: &str, _: usize, _: usize| true;
+            let kept = clip.resolve_depth(&mean, &truth, &go, &mut timings);
+            assert!(kept.unwrap().is_empty());
+            let mirror = init::depth_mirror(&rest, &truth);
+            let run = clip
+                .resolve_depth(&mean, &mirror, &go, &mut timings)
+                .unwrap();
+            assert_eq!(run.len(), DEPTH_PROBE_FRAMES);
+            let e = error(&run);
+            println!("{mask_noise} px matte noise, started from the depth mirror: mean joint error {e:.2} % of height");
+            assert!(
+                e < 5.0,
+                "{mask_noise} px matte noise, started from the depth mirror: {e:.2} % of height"
+            );
+        }
     }
 }
