@@ -34,7 +34,7 @@ const LIMB_JUMP: f64 = 0.8;
 /// below 0.85 19 → 8 (jog 2 1.311 → 0.732 %: its knees were on the wrong legs up to the
 /// frame a relabelling put them right); on 21 others (seeds 15–21) 1.171 → 1.140 %, 0.936 →
 /// 0.937, 1.159 → 1.086 px, 7 → 4 frames. The tennis clip fell, 0.727 → 0.697 (the mean of 5
-/// orderings of it 0.610 → 0.605).
+/// orderings of it 0.729 → 0.725, within what small changes move it by).
 const BEFORE_JUMP: usize = 6;
 
 impl Clip<'_> {
@@ -50,11 +50,12 @@ impl Clip<'_> {
         let t0 = Instant::now();
         let n = fits.len();
         let rest = self.model.rest_shape(shape);
-        let area = |t: usize| self.views[0].mattes[t].area().max(1) as f64;
         let mut xor: Vec<f64> = (0..n)
             .map(|t| self.xor_score(&rest, &fits[t].pose, t))
             .collect();
-        let areas: Vec<f64> = (0..n).map(area).collect();
+        let areas: Vec<f64> = (0..n)
+            .map(|t| self.views[0].mattes[t].area().max(1) as f64)
+            .collect();
         let stretches = joined([bad_stretches(&xor, &areas), before_jumps(&fits)].concat());
         if stretches.is_empty() {
             timings.repair += t0.elapsed().as_secs_f64();
@@ -115,7 +116,7 @@ impl Clip<'_> {
                 .collect();
             let (mut best, mut j, mut sum) = (0.0, start, 0.0);
             for t in (low..start).rev() {
-                sum += xor[t] - run_xor[t - low] - GAIN * area(t);
+                sum += xor[t] - run_xor[t - low] - GAIN * areas[t];
                 if sum > best {
                     (best, j) = (sum, t);
                 }
@@ -133,7 +134,7 @@ impl Clip<'_> {
                     .root_rotation()
                     .angle_to(&run[r(j)].pose.root_rotation())
                     > JUMP
-                && run_xor[j - 1 - low] <= xor[j - 1] + GAIN * area(j - 1)
+                && run_xor[j - 1 - low] <= xor[j - 1] + GAIN * areas[j - 1]
             {
                 j -= 1;
             }
