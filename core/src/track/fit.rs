@@ -537,8 +537,7 @@ fn add_priors(
         let w_smooth = s.w_frame(targets.len());
         let root = root_turn(pose, prev);
         for d in 0..POSE_DOFS {
-            // Root translation in pixels, at a third of the angular weight.
-            let unit = if d < 3 { scale / 3.0 } else { 1.0 };
+            let unit = frame_prior_unit(d, scale);
             let diff = if (3..6).contains(&d) {
                 root[d - 3]
             } else {
@@ -565,6 +564,16 @@ fn add_priors(
     }
     for (k, &c) in shape.iter().enumerate() {
         ne.add_one(POSE_DOFS + k, s.w_shape_prior, c);
+    }
+}
+
+/// What one unit of DOF `d` counts as in the frame-to-frame prior, per radian: root
+/// translation in pixels (`scale` per unit, [`pixel_scale`]), at a third of the angular weight.
+fn frame_prior_unit(d: usize, scale: f64) -> f64 {
+    if d < 3 {
+        scale / 3.0
+    } else {
+        1.0
     }
 }
 
@@ -793,12 +802,15 @@ pub fn fit_seen(
 }
 
 /// A keyframe's share of the shape step (no shape prior): the shape block of the normal
-/// equations at the fixed pose or, with `eliminate_pose`, the Schur complement
-/// H_ss − H_sp H_pp⁻¹ H_ps and g_s − H_sp H_pp⁻¹ g_p of the joint pose-and-shape equations.
-/// Summed over keyframes the latter is the Gauss-Newton step of the joint problem for the
-/// shape (as in bundle adjustment), so a shape change that the pose would absorb (height
-/// against crouching) is not taken at face value. `seen`: the model's silhouettes at this
-/// pose and shape, one per target (a fit's [`FitResult::views`]).
+/// equations at the fixed pose or, with `pose_damping` Some(k), the Schur complement
+/// H_ss − H_sp (H_pp + D)⁻¹ H_ps and g_s − H_sp (H_pp + D)⁻¹ g_p of the joint pose-and-shape
+/// equations. Summed over keyframes the latter is the Gauss-Newton step of the joint problem
+/// for the shape (as in bundle adjustment), so a shape change that the pose would absorb
+/// (height against crouching) is not taken at face value, and one that the pose must follow
+/// to fit (a longer shin, its knee bent further) is taken with it. D damps the pose's step as
+/// a frame-to-frame prior of weight k would (per DOF, in that prior's units); k = 0 leaves a
+/// trace for conditioning only. `seen`: the model's silhouettes at this pose and shape, one
+/// per target (a fit's [`FitResult::views`]).
 pub fn shape_normal(
     model: &BodyModel,
     shape: &[f64],
@@ -806,7 +818,7 @@ pub fn shape_normal(
     seen: Vec<ModelView>,
     targets: &[FrameTarget],
     s: &FitSettings,
-    eliminate_pose: bool,
+    pose_damping: Option<f64>,
 ) -> (DMatrix<f64>, DVector<f64>, f64) {
     let rest = model.rest_shape(shape);
     let s = FitSettings {
@@ -827,12 +839,15 @@ pub fn shape_normal(
     let m = model.shape_count();
     let hss = ne.h.view((POSE_DOFS, POSE_DOFS), (m, m)).into_owned();
     let gs = ne.g.rows(POSE_DOFS, m).into_owned();
-    if !eliminate_pose {
+    let Some(damping) = pose_damping else {
         return (hss, gs, ne.cost);
-    }
+    };
+    let scale = targets.first().map_or(1.0, |t| pixel_scale(t.cam));
+    let data = ne.data_scale();
     let mut hpp = ne.h.view((0, 0), (POSE_DOFS, POSE_DOFS)).into_owned();
     for d in 0..POSE_DOFS {
-        hpp[(d, d)] += 1e-3 * hpp[(d, d)] + 1e-6;
+        let w = damping * data * frame_prior_unit(d, scale);
+        hpp[(d, d)] += 1e-3 * hpp[(d, d)] + 1e-6 + w * w;
     }
     let hps = ne.h.view((0, POSE_DOFS), (POSE_DOFS, m)).into_owned();
     let gp = ne.g.rows(0, POSE_DOFS).into_owned();

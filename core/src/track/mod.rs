@@ -897,13 +897,15 @@ impl Clip<'_> {
     /// Shape and pose together on keyframes from shape `start` (block coordinate descent:
     /// poses, each refitted in at most `iterations` Levenberg-Marquardt iterations, then a
     /// Gauss-Newton step on the shape over all keyframes and views, with the Mahalanobis
-    /// prior).
+    /// prior). `settled`: whether `poses` are a settled track's.
+    #[allow(clippy::too_many_arguments)]
     fn solve_shape(
         &self,
         poses: &mut [Pose],
         keys: &[usize],
         start: &[f64],
         iterations: usize,
+        settled: bool,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<f64>, TrackerError> {
@@ -915,11 +917,17 @@ impl Clip<'_> {
         };
         // Calibrated views measure the body in metres: the pose is eliminated from each shape
         // step and the rounds run to convergence. A scaled orthographic camera's scale comes
-        // from the matte, so the size is not observed; there the shape takes three plain steps
-        // (eliminating the pose there let depth-ambiguous poses drive the shape: walk joint
-        // error 2.2 → 5.1 %).
+        // from the matte, so the size is not observed; there the shape takes three steps. The
+        // first pass's poses are held fixed in them (eliminating the pose there let
+        // depth-ambiguous poses drive the shape: walk joint error 2.2 → 5.1 %; damped, see
+        // [`SETTLED_POSE_DAMPING`]), a settled track's are eliminated, damped.
         let metric = self.metric();
         let rounds = if metric { SHAPE_ROUNDS } else { 3 };
+        let pose_damping = if metric {
+            Some(0.0)
+        } else {
+            settled.then_some(SETTLED_POSE_DAMPING * s.w_smooth)
+        };
         for round in 0..rounds {
             if !progress("keyframes", round, rounds) {
                 return Err(TrackerError::Aborted);
@@ -940,7 +948,13 @@ impl Clip<'_> {
                         self.views.iter().map(|v| v.target(k, &[], None)).collect();
                     let r = fit::fit(self.model, &shape, &poses[k], &targets, s, false);
                     let (hk, gk, _) = fit::shape_normal(
-                        self.model, &shape, &r.pose, r.views, &targets, s, metric,
+                        self.model,
+                        &shape,
+                        &r.pose,
+                        r.views,
+                        &targets,
+                        s,
+                        pose_damping,
                     );
                     (r.pose, hk, gk)
                 })
@@ -1006,6 +1020,7 @@ impl Clip<'_> {
                 &keys,
                 &shape,
                 REFIT_ITERATIONS,
+                true,
                 progress,
                 timings,
             )?;
@@ -1064,6 +1079,20 @@ struct Refit<'a> {
     anchored: bool,
     score: &'a dyn Fn(&Pose) -> f64,
 }
+
+/// Damping of a settled track's keyframe poses in the monocular shape step
+/// ([`fit::shape_normal`]), in units of the frame-to-frame prior's weight: each pose moves
+/// with the shape about as far as that prior lets a frame move from the one before. Held
+/// fixed instead, the poses let the shape take only the changes they already fit, and the
+/// body's proportions stayed near the mean's (walk 1: shins 4.6 px shorter than the truth's,
+/// the knees straightened in stance to reach the ground). On 84 synthetic clips (walk / jog /
+/// turn, seeds 1–28, 1.5 px matte noise) against the poses held: mean joint error 1.095 →
+/// 1.003 % of the height (lower on 71), IoU against the true silhouette 0.9313 → 0.9349
+/// (higher on 68), error jitter 1.123 → 1.111 px, but frames with IoU below 0.85 47 → 57; at
+/// 0.5 / 2: 1.017 / 1.013 %, 0.9346 / 0.9346, 55 / 56 frames. Damped so in the first solve
+/// too, from the first pass's poses: 1.005 %, 64 frames; at 2 there (or with 5 steps) walk
+/// 10 was tracked as its depth mirror (8.8 %).
+const SETTLED_POSE_DAMPING: f64 = 1.0;
 
 /// Most rounds of the keyframe shape solve with calibrated views, and the largest step
 /// (standard deviations) of any shape coefficient below which it has converged.
@@ -1334,7 +1363,15 @@ fn run(
         let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
         let keys = keyframes(n, opts.keyframes);
         let iterations = opts.fit.iterations;
-        clip.solve_shape(&mut poses, &keys, &mean, iterations, progress, &mut timings)?
+        clip.solve_shape(
+            &mut poses,
+            &keys,
+            &mean,
+            iterations,
+            false,
+            progress,
+            &mut timings,
+        )?
     } else {
         mean
     };
