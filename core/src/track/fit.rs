@@ -567,8 +567,8 @@ fn add_priors(
     }
 }
 
-/// What one unit of DOF `d` counts as in the frame-to-frame prior, per radian: root
-/// translation in pixels (`scale` per unit, [`pixel_scale`]), at a third of the angular weight.
+/// The frame-to-frame prior's weight on DOF `d` against its weight per radian: root
+/// translation counts in pixels (`scale` per unit, [`pixel_scale`]), at a third of that weight.
 fn frame_prior_unit(d: usize, scale: f64) -> f64 {
     if d < 3 {
         scale / 3.0
