@@ -84,7 +84,7 @@ impl Default for TrackOptions {
             repair: true,
             turns: true,
             solve_shape: true,
-            shape_refinements: 4,
+            shape_refinements: 8,
             smoothing: smooth::DEFAULT_SMOOTHING,
             pins: Vec::new(),
         }
@@ -991,14 +991,14 @@ impl Clip<'_> {
 
     /// [`TrackOptions::shape_refinements`] rounds of the keyframe shape solve from the settled
     /// track `fits` of shape `shape`, each followed by settling the track with the new shape.
-    /// The keyframes start from settled poses, so each is refitted in as few iterations as
-    /// settling takes (with 12 the accuracy was the same).
+    /// The keyframes start from settled poses, so each is refitted in few iterations
+    /// ([`KEYFRAME_REFIT_ITERATIONS`]).
     /// On 21 synthetic monocular clips (seeds 8–14) four rounds took the mean joint error
-    /// from 1.54 to 1.31 % of the height, lower in 20 clips and level in one. The shape was
-    /// still moving towards the truth after 20 rounds; on 42 clips (seeds 1–14) 4 → 10 rounds
-    /// took the joint error 1.259 → 1.164 % and the IoU against the true silhouette
-    /// 0.9268 → 0.9310, but the time per frame 1.4–1.6× (`bench track`), over issue 5's
-    /// budget on a slow machine; so 4 stays the default.
+    /// from 1.54 to 1.31 % of the height, lower in 20 clips and level in one. The shape keeps
+    /// moving towards the truth for many rounds. With the poses moved by the shape step, on
+    /// 84 clips (seeds 1–28) 4 → 8 rounds took the joint error 1.003 → 0.976 % and the IoU
+    /// against the true silhouette 0.9349 → 0.9371 (4 refits each); the time per frame of
+    /// `bench track` rose ×1.24 with 4 refits per keyframe, less with 2.
     fn refine_shape(
         &self,
         mut shape: Vec<f64>,
@@ -1019,7 +1019,7 @@ impl Clip<'_> {
                 &mut poses,
                 &keys,
                 &shape,
-                REFIT_ITERATIONS,
+                KEYFRAME_REFIT_ITERATIONS,
                 true,
                 progress,
                 timings,
@@ -1156,9 +1156,15 @@ fn pins_by_frame(
 /// Facing directions tried in full at the first frame.
 const INIT_CANDIDATES: usize = 4;
 
-/// Levenberg-Marquardt iterations of a frame's refit from a fitted pose: a keyframe's in the
-/// shape refinement, every frame's in the smoothing.
+/// Levenberg-Marquardt iterations of a frame's refit from a fitted pose in the smoothing.
 const REFIT_ITERATIONS: usize = 4;
+
+/// Levenberg-Marquardt iterations of a keyframe's refit in each shape step of the shape
+/// refinement. Its pose starts settled, or refitted at a shape one step away, and the step
+/// moves it with the shape (the damped elimination); at 8 rounds, 2 in place of 4 gave the
+/// same accuracy (42 clips, seeds 1–14: 0.874 % / 0.9372 against 0.871 % / 0.9367) with the
+/// keyframe stage ⅔ the time.
+const KEYFRAME_REFIT_ITERATIONS: usize = 2;
 
 /// Frames a monocular clip whose first fit faces away is tracked both ways (as it faces and as
 /// its depth mirror) before the better is kept, and the share by which the features must fit
