@@ -895,16 +895,15 @@ impl Clip<'_> {
     }
 
     /// Shape and pose together on keyframes from shape `start` (block coordinate descent:
-    /// poses, each refitted in at most `iterations` Levenberg-Marquardt iterations, then a
-    /// Gauss-Newton step on the shape over all keyframes and views, with the Mahalanobis
-    /// prior). `settled`: whether `poses` are a settled track's.
-    #[allow(clippy::too_many_arguments)]
+    /// poses, each refitted, then a Gauss-Newton step on the shape over all keyframes and
+    /// views, with the Mahalanobis prior). `settled`: whether `poses` are a settled track's;
+    /// those start near their fit and are refitted in [`KEYFRAME_REFIT_ITERATIONS`], the
+    /// first pass's in a full fit's iterations.
     fn solve_shape(
         &self,
         poses: &mut [Pose],
         keys: &[usize],
         start: &[f64],
-        iterations: usize,
         settled: bool,
         progress: Progress,
         timings: &mut Timings,
@@ -912,7 +911,11 @@ impl Clip<'_> {
         let m = self.model.shape_count();
         let mut shape = start.to_vec();
         let s = &FitSettings {
-            iterations,
+            iterations: if settled {
+                KEYFRAME_REFIT_ITERATIONS
+            } else {
+                self.opts.fit.iterations
+            },
             ..self.opts.fit.clone()
         };
         // Calibrated views measure the body in metres: the pose is eliminated from each shape
@@ -997,8 +1000,8 @@ impl Clip<'_> {
     /// from 1.54 to 1.31 % of the height, lower in 20 clips and level in one. The shape keeps
     /// moving towards the truth for many rounds. With the poses moved by the shape step, on
     /// 84 clips (seeds 1–28) 4 → 8 rounds took the joint error 1.003 → 0.976 % and the IoU
-    /// against the true silhouette 0.9349 → 0.9371 (4 refits each); the time per frame of
-    /// `bench track` rose ×1.24 with 4 refits per keyframe, less with 2.
+    /// against the true silhouette 0.9349 → 0.9371 with 4 refits per keyframe, 0.978 % and
+    /// 0.9374 with 2; the time per frame of `bench track` rose ×1.24 with 4, ×1.1–1.15 with 2.
     fn refine_shape(
         &self,
         mut shape: Vec<f64>,
@@ -1015,15 +1018,7 @@ impl Clip<'_> {
         let keys = keyframes(fits.len(), self.opts.keyframes);
         for _ in 0..self.opts.shape_refinements {
             let mut poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-            shape = self.solve_shape(
-                &mut poses,
-                &keys,
-                &shape,
-                KEYFRAME_REFIT_ITERATIONS,
-                true,
-                progress,
-                timings,
-            )?;
+            shape = self.solve_shape(&mut poses, &keys, &shape, true, progress, timings)?;
             self.settle(&shape, fits, false, progress, timings)?;
         }
         Ok(shape)
@@ -1368,16 +1363,7 @@ fn run(
     let shape = if opts.solve_shape {
         let mut poses: Vec<Pose> = first.iter().map(|f| f.pose).collect();
         let keys = keyframes(n, opts.keyframes);
-        let iterations = opts.fit.iterations;
-        clip.solve_shape(
-            &mut poses,
-            &keys,
-            &mean,
-            iterations,
-            false,
-            progress,
-            &mut timings,
-        )?
+        clip.solve_shape(&mut poses, &keys, &mean, false, progress, &mut timings)?
     } else {
         mean
     };
