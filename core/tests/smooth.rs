@@ -8,7 +8,7 @@ use bodyreshape_core::eval::jitter;
 use bodyreshape_core::model::{Pose, DOFS, JOINT_COUNT};
 use bodyreshape_core::synth::{Scene, SynthOptions};
 use bodyreshape_core::track::smooth::{smooth_run, smooth_track, DEFAULT_SMOOTHING};
-use bodyreshape_core::trackfile::Track;
+use bodyreshape_core::trackfile::{FrameTrack, Pin, Track};
 use common::model;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -72,6 +72,67 @@ fn a_gait_swing_keeps_its_amplitude_and_loses_its_noise() {
     // gone) and 0.0197 rad at the ends.
     assert!(worst_inside < 0.01, "inside: off by {worst_inside} rad");
     assert!(worst_end < 0.025, "at the ends: off by {worst_end} rad");
+}
+
+#[test]
+fn pinned_frames_are_held_and_the_filter_passes_through_them() {
+    // A still hip with alternating ±0.03 rad noise, and frame 10 pinned 0.4 rad out (a limb
+    // the user moved to where it belongs). The pinned frame keeps its pose exactly; the filter
+    // around it passes through it (unheld, it would keep about a third of the pin's move
+    // there: the pin undone), and the frames far from it are smoothed as before.
+    let h = Pose::dof("l_hip.x").unwrap();
+    let poses: Vec<Pose> = (0..24)
+        .map(|t| {
+            let mut p = Pose::standing();
+            p.0[h] = if t == 10 {
+                -0.4
+            } else if t % 2 == 0 {
+                0.03
+            } else {
+                -0.03
+            };
+            p
+        })
+        .collect();
+    let mut track = Track::new("test", vec![], vec![], 25.0);
+    track.first_frame = 1;
+    track.last_frame = 24;
+    track.frames = poses
+        .iter()
+        .enumerate()
+        .map(|(t, &pose)| FrameTrack {
+            frame: t as i64 + 1,
+            pose,
+            views: vec![],
+        })
+        .collect();
+    track.pins.push(Pin {
+        frame: 11,
+        view: 0,
+        vertex: 0,
+        image: [0.0, 0.0],
+    });
+    let mut unheld = track.clone();
+    unheld.pins.clear();
+    smooth_track(&mut track, DEFAULT_SMOOTHING);
+    smooth_track(&mut unheld, DEFAULT_SMOOTHING);
+    let at = |t: &Track, k: usize| t.frames[k].pose.0[h];
+    assert_eq!(track.frames[10].pose, poses[10]);
+    assert!(at(&unheld, 10) > -0.2, "unheld: {}", at(&unheld, 10));
+    // Beside it the filtered curve bends towards the pin, through it.
+    for k in [9, 11] {
+        assert!(
+            at(&track, k) < at(&unheld, k) - 0.05,
+            "frame {k}: {} vs {}",
+            at(&track, k),
+            at(&unheld, k)
+        );
+    }
+    // Far from it, as unheld: the noise smoothed.
+    for k in [0, 1, 22, 23] {
+        assert!((at(&track, k) - at(&unheld, k)).abs() < 1e-12, "frame {k}");
+    }
+    assert!(at(&track, 20).abs() < 0.01, "frame 21: {}", at(&track, 20));
 }
 
 #[test]

@@ -8,6 +8,9 @@
 //! full turn does not wrap); every other DOF (translations, Euler and hinge angles) is filtered
 //! component-wise and kept within its joint range (the quadratic's weights are not all
 //! positive). The shape Λ is constant over a track and untouched.
+//!
+//! Frames the user pinned are held: they keep their poses, and the filter of the frames around
+//! them passes through those poses (see [`HELD_WEIGHT`]), so smoothing never undoes a pin.
 
 use crate::model::skeleton::DofKind;
 use crate::model::{Pose, DOFS};
@@ -33,8 +36,15 @@ pub fn smooth_track(track: &mut Track, sigma: f64) {
     smooth_frames(track, i64::MIN..=i64::MAX, sigma);
 }
 
+/// Weight of a held (pinned) frame in the local fits around it, against 1 for the others: the
+/// filtered track passes through its pose to within a few thousandths of the neighbours'
+/// differences from it. Unheld, the filter took a pinned tennis frame's legs back towards its
+/// neighbours' (a lunge the pins had spread, crossed again: its IoU against the mask 0.67
+/// unsmoothed, 0.56 smoothed).
+const HELD_WEIGHT: f64 = 1000.0;
+
 /// Smooth the poses of the frames of `track` in `range` (a re-tracked part), from those
-/// frames only; the others keep theirs.
+/// frames only; the others keep theirs. Pinned frames are held.
 pub fn smooth_frames(track: &mut Track, range: std::ops::RangeInclusive<i64>, sigma: f64) {
     if !smooths(sigma) {
         return;
@@ -56,9 +66,13 @@ pub fn smooth_frames(track: &mut Track, range: std::ops::RangeInclusive<i64>, si
             end += 1;
         }
         let poses: Vec<Pose> = track.frames[start..end].iter().map(|f| f.pose).collect();
+        let held: Vec<bool> = track.frames[start..end]
+            .iter()
+            .map(|f| track.pins.iter().any(|p| p.frame == f.frame))
+            .collect();
         for (f, p) in track.frames[start..end]
             .iter_mut()
-            .zip(smooth_run(&poses, sigma))
+            .zip(smooth_run_held(&poses, sigma, &held))
         {
             f.pose = p;
         }
@@ -82,14 +96,15 @@ fn root_rotation() -> [usize; 3] {
 ///
 /// Weighted least squares of p(s) ≈ a₀ + a₁ u + a₂ u² (u = s − t) with w_s = exp(−u²/2σ²)
 /// over |u| ≤ 3σ, evaluated at t (= a₀): c_s = w_s (b₀ + b₁ u + b₂ u²), where b is the first
-/// column of M⁻¹, M_ij = Σ w u^(i+j). The quadratic term keeps a motion's curvature, which
-/// a local average or a local line flattens: a gait's swing loses amplitude under those (14
+/// column of M⁻¹, M_ij = Σ w u^(i+j), each w_s further multiplied by `weight(s)`. The
+/// quadratic term keeps a motion's curvature, which a local average or a local line
+/// flattens: a gait's swing loses amplitude under those (14
 /// synthetic 48-frame jogs' IoU against the true silhouette: 0.928 unsmoothed, 0.871 with the
 /// local line at σ = 1, 0.894 with this at the default σ). At the ends the window is
 /// one-sided and the fit extrapolates, still without lag (a local line at the ends only was
 /// worse: 42 clips 1.106 → 1.138 %, error jitter 1.466 → 1.618 px). Windows of fewer than
 /// three frames fall back to a line or an average.
-fn kernel(t: usize, n: usize, sigma: f64) -> (usize, Vec<f64>) {
+fn kernel(t: usize, n: usize, sigma: f64, weight: impl Fn(usize) -> f64) -> (usize, Vec<f64>) {
     let radius = (3.0 * sigma).ceil() as usize;
     let (lo, hi) = (
         t.saturating_sub(radius),
@@ -98,7 +113,7 @@ fn kernel(t: usize, n: usize, sigma: f64) -> (usize, Vec<f64>) {
     let taps: Vec<(f64, f64)> = (lo..=hi)
         .map(|s| {
             let u = s as f64 - t as f64;
-            (u, (-0.5 * (u / sigma).powi(2)).exp())
+            (u, weight(s) * (-0.5 * (u / sigma).powi(2)).exp())
         })
         .collect();
     let m = |k: i32| taps.iter().map(|(u, w)| w * u.powi(k)).sum::<f64>();
@@ -123,7 +138,14 @@ fn kernel(t: usize, n: usize, sigma: f64) -> (usize, Vec<f64>) {
 
 /// One run of consecutive poses, smoothed.
 pub fn smooth_run(poses: &[Pose], sigma: f64) -> Vec<Pose> {
+    smooth_run_held(poses, sigma, &[])
+}
+
+/// One run of consecutive poses, smoothed, with the frames marked in `held` (none where it is
+/// empty) held: kept as they are, and passed through by the filter around them.
+pub fn smooth_run_held(poses: &[Pose], sigma: f64, held: &[bool]) -> Vec<Pose> {
     let n = poses.len();
+    let is_held = |s: usize| held.get(s).copied().unwrap_or(false);
     let rot = root_rotation();
     let root = |p: &Pose| Vector3::new(p.0[rot[0]], p.0[rot[1]], p.0[rot[2]]);
     let quats: Vec<UnitQuaternion<f64>> = poses
@@ -132,7 +154,10 @@ pub fn smooth_run(poses: &[Pose], sigma: f64) -> Vec<Pose> {
         .collect();
     (0..n)
         .map(|t| {
-            let (lo, c) = kernel(t, n, sigma);
+            if is_held(t) {
+                return poses[t];
+            }
+            let (lo, c) = kernel(t, n, sigma, |s| if is_held(s) { HELD_WEIGHT } else { 1.0 });
             let mut sum = [0.0; crate::model::POSE_DOFS];
             // The root rotation in the tangent space at frame t: rotation vectors of
             // q_t⁻¹ q_s, linear in s for a steady turn, so the fit keeps it.

@@ -55,7 +55,11 @@ impl Clip<'_> {
         } else {
             Vec::new()
         };
-        let anchors = filtered(fits, sigma, &kept);
+        // Pinned frames are held by both filters (the refit fits their pins).
+        let held: Vec<bool> = (0..n)
+            .map(|t| self.views.iter().any(|v| !v.pins[t].is_empty()))
+            .collect();
+        let anchors = filtered(fits, sigma, &kept, &held);
         let s = FitSettings {
             w_smooth: self.opts.fit.w_smooth * PULL,
             w_smooth_views: self.opts.fit.w_smooth_views * PULL,
@@ -88,7 +92,7 @@ impl Clip<'_> {
         // The fit error and silhouettes stay the refit's (the track file's fit error and
         // confidence): the last filter moves the joints by 0.05–0.22 px on average (walk 1,
         // jogs 1 and 2, turn 1; at most 0.75–5.8 px, one joint of one frame).
-        let poses = filtered(fits, AFTER * sigma, &kept);
+        let poses = filtered(fits, AFTER * sigma, &kept, &held);
         for (f, p) in fits.iter_mut().zip(poses) {
             f.pose = p;
         }
@@ -109,15 +113,16 @@ impl Clip<'_> {
 /// Leaving the hips or the elbows unfiltered too was worse on walks (4 walks and 4 jogs).
 const UNFILTERED: [&str; 2] = ["l_knee", "r_knee"];
 
-/// The poses of `fits` filtered at `sigma`, the DOFs `kept` (indices) kept. In each frame's own
+/// The poses of `fits` filtered at `sigma`, the DOFs `kept` (indices) kept and the frames
+/// `held` held ([`smooth::smooth_run_held`]). In each frame's own
 /// limb labels: where a monocular pass relabelled a limb pair (`relabel`) the two labellings'
 /// poses blend over a few frames. Filtered in the first frame's labels instead (the
 /// relabelled pairs swapped back), the 42 clips' error jitter rose to 2.029 px: a relabel
 /// there mostly exchanged a pair seen side by side (hip abduction on a turn) while the knees
 /// kept their labels.
-fn filtered(fits: &[FrameFit], sigma: f64, kept: &[usize]) -> Vec<Pose> {
+fn filtered(fits: &[FrameFit], sigma: f64, kept: &[usize], held: &[bool]) -> Vec<Pose> {
     let poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-    let mut out = smooth::smooth_run(&poses, sigma);
+    let mut out = smooth::smooth_run_held(&poses, sigma, held);
     for (o, p) in out.iter_mut().zip(&poses) {
         for &d in kept {
             o.0[d] = p.0[d];
