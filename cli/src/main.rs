@@ -36,7 +36,8 @@ enum Command {
     Synth(synth_cmd::SynthArgs),
     /// Track the body in a clip (frames + mattes) and write a track file.
     Track(track_cmd::TrackArgs),
-    /// Smooth a track's poses over time (zero-phase local quadratic fit) without re-tracking.
+    /// Smooth a track's poses over time (zero-phase local quadratic fit; pinned frames are
+    /// held) without re-tracking.
     Smooth(track_cmd::SmoothArgs),
     /// Warp a frame sequence so the tracked body takes an edited shape (batch Body Reshape).
     Reshape(reshape_cmd::ReshapeArgs),
