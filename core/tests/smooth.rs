@@ -31,7 +31,7 @@ fn constant_acceleration_and_a_full_turn_pass_unchanged() {
             p
         })
         .collect();
-    let out = smooth_run(&poses, DEFAULT_SMOOTHING);
+    let out = smooth_run(&poses, DEFAULT_SMOOTHING, &[]);
     for (a, b) in poses.iter().zip(&out) {
         assert!((a.0[0] - b.0[0]).abs() < 1e-9, "{} vs {}", a.0[0], b.0[0]);
         assert!((a.0[k] - b.0[k]).abs() < 1e-9, "{} vs {}", a.0[k], b.0[k]);
@@ -41,7 +41,7 @@ fn constant_acceleration_and_a_full_turn_pass_unchanged() {
         assert!((a.0[4] - b.0[4]).abs() < 1e-3, "{} vs {}", a.0[4], b.0[4]);
     }
     // A σ far below a frame leaves every frame as it is.
-    for (a, b) in poses.iter().zip(&smooth_run(&poses, 0.05)) {
+    for (a, b) in poses.iter().zip(&smooth_run(&poses, 0.05, &[])) {
         assert!((a.0[k] - b.0[k]).abs() < 1e-9, "{} vs {}", a.0[k], b.0[k]);
     }
 }
@@ -60,7 +60,7 @@ fn a_gait_swing_keeps_its_amplitude_and_loses_its_noise() {
             p
         })
         .collect();
-    let out = smooth_run(&poses, DEFAULT_SMOOTHING);
+    let out = smooth_run(&poses, DEFAULT_SMOOTHING, &[]);
     let inside = (6..42).map(|t| (out[t].0[h] - swing(t)).abs());
     let worst_inside = inside.fold(0.0, f64::max);
     let worst_end = [0, 1, 2, 45, 46, 47]
@@ -149,7 +149,7 @@ fn the_end_frames_are_smoothed_too() {
             p
         })
         .collect();
-    let out = smooth_run(&poses, 2.0);
+    let out = smooth_run(&poses, 2.0, &[]);
     for (t, max) in [(0, 0.035), (1, 0.01), (10, 0.001), (18, 0.01), (19, 0.035)] {
         let e = (out[t].0[k] - 0.3).abs();
         assert!(e < max, "frame {t}: off by {e} rad (noise 0.05)");

@@ -72,7 +72,7 @@ pub fn smooth_frames(track: &mut Track, range: std::ops::RangeInclusive<i64>, si
             .collect();
         for (f, p) in track.frames[start..end]
             .iter_mut()
-            .zip(smooth_run_held(&poses, sigma, &held))
+            .zip(smooth_run(&poses, sigma, &held))
         {
             f.pose = p;
         }
@@ -98,12 +98,12 @@ fn root_rotation() -> [usize; 3] {
 /// over |u| ≤ 3σ, evaluated at t (= a₀): c_s = w_s (b₀ + b₁ u + b₂ u²), where b is the first
 /// column of M⁻¹, M_ij = Σ w u^(i+j), each w_s further multiplied by `weight(s)`. The
 /// quadratic term keeps a motion's curvature, which a local average or a local line
-/// flattens: a gait's swing loses amplitude under those (14
-/// synthetic 48-frame jogs' IoU against the true silhouette: 0.928 unsmoothed, 0.871 with the
-/// local line at σ = 1, 0.894 with this at the default σ). At the ends the window is
-/// one-sided and the fit extrapolates, still without lag (a local line at the ends only was
-/// worse: 42 clips 1.106 → 1.138 %, error jitter 1.466 → 1.618 px). Windows of fewer than
-/// three frames fall back to a line or an average.
+/// flattens: a gait's swing loses amplitude under those (14 synthetic 48-frame jogs' IoU
+/// against the true silhouette: 0.928 unsmoothed, 0.871 with the local line at σ = 1, 0.894
+/// with this at the default σ). At the ends the window is one-sided and the fit
+/// extrapolates, still without lag (a local line at the ends only was worse: 42 clips
+/// 1.106 → 1.138 %, error jitter 1.466 → 1.618 px). Windows of fewer than three frames fall
+/// back to a line or an average.
 fn kernel(t: usize, n: usize, sigma: f64, weight: impl Fn(usize) -> f64) -> (usize, Vec<f64>) {
     let radius = (3.0 * sigma).ceil() as usize;
     let (lo, hi) = (
@@ -136,14 +136,9 @@ fn kernel(t: usize, n: usize, sigma: f64, weight: impl Fn(usize) -> f64) -> (usi
     (lo, c)
 }
 
-/// One run of consecutive poses, smoothed.
-pub fn smooth_run(poses: &[Pose], sigma: f64) -> Vec<Pose> {
-    smooth_run_held(poses, sigma, &[])
-}
-
 /// One run of consecutive poses, smoothed, with the frames marked in `held` (none where it is
 /// empty) held: kept as they are, and passed through by the filter around them.
-pub fn smooth_run_held(poses: &[Pose], sigma: f64, held: &[bool]) -> Vec<Pose> {
+pub fn smooth_run(poses: &[Pose], sigma: f64, held: &[bool]) -> Vec<Pose> {
     let n = poses.len();
     let is_held = |s: usize| held.get(s).copied().unwrap_or(false);
     let rot = root_rotation();

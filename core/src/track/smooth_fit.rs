@@ -114,7 +114,7 @@ impl Clip<'_> {
 const UNFILTERED: [&str; 2] = ["l_knee", "r_knee"];
 
 /// The poses of `fits` filtered at `sigma`, the DOFs `kept` (indices) kept and the frames
-/// `held` held ([`smooth::smooth_run_held`]). In each frame's own
+/// `held` held ([`smooth::smooth_run`]). In each frame's own
 /// limb labels: where a monocular pass relabelled a limb pair (`relabel`) the two labellings'
 /// poses blend over a few frames. Filtered in the first frame's labels instead (the
 /// relabelled pairs swapped back), the 42 clips' error jitter rose to 2.029 px: a relabel
@@ -122,7 +122,7 @@ const UNFILTERED: [&str; 2] = ["l_knee", "r_knee"];
 /// kept their labels.
 fn filtered(fits: &[FrameFit], sigma: f64, kept: &[usize], held: &[bool]) -> Vec<Pose> {
     let poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-    let mut out = smooth::smooth_run_held(&poses, sigma, held);
+    let mut out = smooth::smooth_run(&poses, sigma, held);
     for (o, p) in out.iter_mut().zip(&poses) {
         for &d in kept {
             o.0[d] = p.0[d];
