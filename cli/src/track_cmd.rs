@@ -38,9 +38,14 @@ pub struct TrackArgs {
     /// Temporal smoothing of the pose, σ in frames (0 = off): a zero-phase Gaussian-weighted
     /// local quadratic fit, each frame refitted against its image from the filtered pose, and
     /// the result filtered again at 4σ/7. Re-tracked frames (--retrack) are smoothed so too,
-    /// from themselves only.
+    /// from themselves only. σ is lowered where the motion is fast (see --fixed-smoothing).
     #[arg(long, default_value_t = DEFAULT_SMOOTHING)]
     smooth: f64,
+    /// Smooth at σ everywhere. By default σ is lowered frame by frame where the filter would
+    /// round off fast motion: where the filtered pose fits the mattes clearly worse than
+    /// fitting noise explains.
+    #[arg(long)]
+    fixed_smoothing: bool,
     /// Weight of settling, which solves the whole track again against the images with the
     /// second differences of its motion in the image (pixels) as a smoothness term (0 = off).
     #[arg(long, default_value_t = TrackOptions::default().settle)]
@@ -235,6 +240,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         settle: a.settle,
         shape_refinements: a.shape_refinements,
         smoothing: a.smooth,
+        adaptive_smoothing: !a.fixed_smoothing,
         relabel: !a.no_relabel,
         repair: !a.no_repair,
         turns: !a.no_turns,

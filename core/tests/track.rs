@@ -565,12 +565,12 @@ fn smoothing_refits_the_filtered_track_to_the_images() {
     );
     let mut filtered = raw.clone();
     smooth_track(&mut filtered, DEFAULT_SMOOTHING);
-    let refitted = track_monocular(
-        &frames,
-        &mattes,
-        truth.first_frame,
-        &TrackOptions::default(),
-    );
+    // The refit at the filter's σ everywhere; the adaptive σ is tested below.
+    let fixed = TrackOptions {
+        adaptive_smoothing: false,
+        ..TrackOptions::default()
+    };
+    let refitted = track_monocular(&frames, &mattes, truth.first_frame, &fixed);
     let matte = |f: i64| {
         let i = (f - truth.first_frame) as usize;
         Some(mattes[i].inside.iter().map(|&b| 255 * b as u8).collect())
@@ -606,7 +606,7 @@ fn smoothing_refits_the_filtered_track_to_the_images() {
     let again = |smoothing: f64| {
         let o = TrackOptions {
             smoothing,
-            ..TrackOptions::default()
+            ..fixed.clone()
         };
         let (frames, mattes) = (&frames[4..], &mattes[4..]);
         let first = truth.first_frame + 4;
@@ -630,4 +630,49 @@ fn smoothing_refits_the_filtered_track_to_the_images() {
     let [f, s] = [&filtered, &again(DEFAULT_SMOOTHING)].map(measure);
     println!("re-tracked from frame 5: filter {f:?}, refit {s:?}");
     assert!(s.0 < f.0 && s.1 > f.1, "filter {f:?}, refit {s:?}");
+}
+
+/// The default smoothing lowers σ where the filter rounds off a jog's strides, which the
+/// mattes show: closer to the truth than σ everywhere, and no more jitter.
+#[test]
+fn adaptive_smoothing_follows_a_jog_closer_than_a_fixed_sigma() {
+    use bodyreshape_core::eval::{evaluate, jitter};
+    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+    let m = model();
+    let opts = SynthOptions {
+        motion: Motion::Jog,
+        frames: 24,
+        mask_noise: 1.5,
+        seed: 2,
+        ..Default::default()
+    };
+    let scene = Scene::new(m, &opts).unwrap();
+    let truth = scene.track();
+    let (frames, mattes) = scene.tracker_inputs(0);
+    let track = |adaptive_smoothing| {
+        let o = TrackOptions {
+            adaptive_smoothing,
+            ..TrackOptions::default()
+        };
+        track_monocular(&frames, &mattes, truth.first_frame, &o)
+    };
+    let matte = |f: i64| {
+        let i = (f - truth.first_frame) as usize;
+        Some(mattes[i].inside.iter().map(|&b| 255 * b as u8).collect())
+    };
+    let measure = |t: &Track| {
+        let e = evaluate(m, t, Some(&truth), &matte, 0);
+        let j = jitter(m, t, Some(&truth), 0).error_px.unwrap();
+        (
+            e.joint_mean_pct_height.unwrap(),
+            e.mean_iou_truth.unwrap(),
+            j,
+        )
+    };
+    let [f, a] = [track(false), track(true)].map(|t| measure(&t));
+    println!("joint error %, IoU vs truth, error jitter px: fixed σ {f:?}, adaptive {a:?}");
+    assert!(
+        a.0 < f.0 && a.1 > f.1 && a.2 <= f.2,
+        "fixed σ {f:?}, adaptive {a:?}"
+    );
 }

@@ -59,6 +59,7 @@ const FIRST: &str = "firstFrame";
 const LAST: &str = "lastFrame";
 const KEYFRAMES: &str = "keyframes";
 const SMOOTHING: &str = "smoothing";
+const ADAPTIVE_SMOOTHING: &str = "adaptiveSmoothing";
 const TRACK: &str = "track";
 const TRACK_FORWARD: &str = "trackForward";
 const TRACK_BACKWARD: &str = "trackBackward";
@@ -209,13 +210,23 @@ fn describe_in_context(effect: Effect, in_args: &PropSet) -> ofx::Result<i32> {
         hint: "Temporal smoothing of the tracked pose, in frames, so the reshape does not jitter \
 with per-frame fitting noise: a zero-phase Gaussian-weighted local quadratic fit of this σ, each \
 frame refitted to its image from the filtered pose, then filtered again at 4σ/7 (a re-track \
-smooths the frames it re-tracks, from themselves only). 0 is off.",
+smooths the frames it re-tracks, from themselves only). 0 is off; see also Adapt Smoothing To \
+Motion.",
         default: DEFAULT_SMOOTHING,
         range: (0.0, 10.0),
         display: (0.0, 4.0),
         animates: false,
     }
     .define(&params)?;
+    ofx::define_bool(
+        &params,
+        ADAPTIVE_SMOOTHING,
+        "Adapt Smoothing To Motion",
+        "Lower the smoothing's σ frame by frame where filtering would round off fast motion (a \
+         swing, a jog's stride, a quick turn): where the filtered pose fits the matte clearly \
+         worse than fitting noise explains. Off: the Smoothing σ everywhere.",
+        true,
+    )?;
     ofx::define_button(
         &params,
         TRACK,
@@ -283,6 +294,7 @@ struct Setup {
     frame_rate: f64,
     keyframes: usize,
     smoothing: f64,
+    adaptive_smoothing: bool,
 }
 
 /// Per-instance state; render threads share it.
@@ -520,6 +532,7 @@ impl Instance {
             frame_rate,
             keyframes: params.get(KEYFRAMES)?.int_at(time)?.max(1) as usize,
             smoothing: params.get(SMOOTHING)?.double_at(time)?,
+            adaptive_smoothing: params.get(ADAPTIVE_SMOOTHING)?.int_at(time)? != 0,
         })
     }
 
@@ -603,6 +616,7 @@ impl Instance {
             options: TrackOptions {
                 keyframes: s.keyframes,
                 smoothing: s.smoothing,
+                adaptive_smoothing: s.adaptive_smoothing,
                 pins,
                 ..TrackOptions::default()
             },

@@ -66,6 +66,10 @@ pub struct TrackOptions {
     /// σ (frames) of the temporal smoothing of the pose (`smooth_fit`; 0: none). A re-track
     /// ([`retrack::retrack`]) smooths the frames it re-tracks, from themselves only.
     pub smoothing: f64,
+    /// Lower σ frame by frame where the filter would round off fast motion, which the
+    /// mattes show as a larger silhouette misfit than fitting noise gives (`smooth_fit`);
+    /// off, σ is [`TrackOptions::smoothing`] everywhere.
+    pub adaptive_smoothing: bool,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
     pub pins: Vec<Pin>,
@@ -86,6 +90,7 @@ impl Default for TrackOptions {
             solve_shape: true,
             shape_refinements: 8,
             smoothing: smooth::DEFAULT_SMOOTHING,
+            adaptive_smoothing: true,
             pins: Vec::new(),
         }
     }

@@ -139,6 +139,12 @@ fn kernel(t: usize, n: usize, sigma: f64, weight: impl Fn(usize) -> f64) -> (usi
 /// One run of consecutive poses, smoothed, with the frames marked in `held` (none where it is
 /// empty) held: kept as they are, and passed through by the filter around them.
 pub fn smooth_run(poses: &[Pose], sigma: f64, held: &[bool]) -> Vec<Pose> {
+    smooth_run_at(poses, |_| sigma, held)
+}
+
+/// [`smooth_run`] with σ chosen per frame: frame t's local fit is at `sigma(t)`; a frame at
+/// σ = 0 keeps its pose.
+pub fn smooth_run_at(poses: &[Pose], sigma: impl Fn(usize) -> f64, held: &[bool]) -> Vec<Pose> {
     let n = poses.len();
     let is_held = |s: usize| held.get(s).copied().unwrap_or(false);
     let rot = root_rotation();
@@ -149,7 +155,8 @@ pub fn smooth_run(poses: &[Pose], sigma: f64, held: &[bool]) -> Vec<Pose> {
         .collect();
     (0..n)
         .map(|t| {
-            if is_held(t) {
+            let sigma = sigma(t);
+            if is_held(t) || !smooths(sigma) {
                 return poses[t];
             }
             let (lo, c) = kernel(t, n, sigma, |s| if is_held(s) { HELD_WEIGHT } else { 1.0 });

@@ -12,7 +12,12 @@
 //! IoU below 0.85: 111 → 40 (joint error lower on 41 clips, IoU higher on all 42); on 21
 //! others (seeds 15–21) 1.234 → 1.224 %, 0.928 → 0.933, 1.418 → 1.333 px, 23 → 8 frames.
 //!
+//! The refit cannot restore all of a fast motion (a jog's strides, a quick turn), so σ is
+//! lowered frame by frame where the filter alone fits the mattes clearly worse than removing
+//! fitting noise does ([`adapted`]; [`TrackOptions::adaptive_smoothing`]).
+//!
 //! [`TrackOptions::smoothing`]: super::TrackOptions::smoothing
+//! [`TrackOptions::adaptive_smoothing`]: super::TrackOptions::adaptive_smoothing
 
 use super::fit::{self, FitSettings};
 use super::{smooth, Clip, FrameFit, Progress, Timings, TrackerError, REFIT_ITERATIONS};
@@ -59,14 +64,15 @@ impl Clip<'_> {
         let held: Vec<bool> = (0..n)
             .map(|t| self.views.iter().any(|v| !v.pins[t].is_empty()))
             .collect();
-        let anchors = filtered(fits, sigma, &kept, &held);
+        let t0 = Instant::now();
+        let sig = self.sigmas(shape, fits, sigma, &kept, &held);
+        let anchors = filtered(fits, |t| sig[t], &kept, &held);
         let s = FitSettings {
             w_smooth: self.opts.fit.w_smooth * PULL,
             w_smooth_views: self.opts.fit.w_smooth_views * PULL,
             iterations: REFIT_ITERATIONS,
             ..self.opts.fit.clone()
         };
-        let t0 = Instant::now();
         // Each refit reads the previous frame's fit (its features' surface points), not the
         // previous refit, so every frame is refitted side by side, in batches between
         // progress reports (and abort checks).
@@ -92,7 +98,7 @@ impl Clip<'_> {
         // The fit error and silhouettes stay the refit's (the track file's fit error and
         // confidence): the last filter moves the joints by 0.05–0.22 px on average (walk 1,
         // jogs 1 and 2, turn 1; at most 0.75–5.8 px, one joint of one frame).
-        let poses = filtered(fits, AFTER * sigma, &kept, &held);
+        let poses = filtered(fits, |t| AFTER * sig[t], &kept, &held);
         for (f, p) in fits.iter_mut().zip(poses) {
             f.pose = p;
         }
@@ -100,6 +106,101 @@ impl Clip<'_> {
         progress("smoothing", n, n);
         Ok(())
     }
+}
+
+impl Clip<'_> {
+    /// σ per frame: `sigma` where [`TrackOptions::adaptive_smoothing`] is off, else as
+    /// [`adapted`] chooses it from what the filter alone at the steps of [`LADDER`] costs
+    /// the silhouette fit: each frame's XOR against its mattes (all views), as a share of
+    /// their area, over the settled poses' own.
+    fn sigmas(
+        &self,
+        shape: &[f64],
+        fits: &[FrameFit],
+        sigma: f64,
+        kept: &[usize],
+        held: &[bool],
+    ) -> Vec<f64> {
+        let n = fits.len();
+        if !self.opts.adaptive_smoothing {
+            return vec![sigma; n];
+        }
+        let rest = self.model.rest_shape(shape);
+        let xor_share = |poses: &[Pose]| -> Vec<f64> {
+            (0..n)
+                .into_par_iter()
+                .map(|t| {
+                    let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
+                    self.xor_score(&rest, &poses[t], t) / area.max(1) as f64
+                })
+                .collect()
+        };
+        let settled: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
+        let own = xor_share(&settled);
+        let costs: Vec<Vec<f64>> = LADDER[..LADDER.len() - 1]
+            .iter()
+            .map(|&k| {
+                let x = xor_share(&filtered(fits, |_| k * sigma, kept, held));
+                x.iter().zip(&own).map(|(a, b)| a - b).collect()
+            })
+            .collect();
+        adapted(&costs, sigma)
+    }
+}
+
+/// Steps of σ (shares of the user's) at which [`adapted`] weighs the filter's cost, down to
+/// none.
+const LADDER: [f64; 5] = [1.0, 0.75, 0.5, 0.25, 0.0];
+
+/// The share of the mattes' area by which the filter alone may raise a frame's XOR
+/// (averaged over [`WINDOW`]) before [`adapted`] lowers its σ. A filter that removes only
+/// fitting noise costs a little (walks at the default σ: 0.2–0.4 % of the matte), one that
+/// rounds off fast motion much more (jogs 1.5–2 %, a turn's fast part 2–5 %). On 42
+/// synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte noise), against σ everywhere:
+/// at 0.4 % / 0.8 %, mean joint error 0.874 → 0.859 / 0.863 %, IoU against the true
+/// silhouette 0.9372 → 0.9405 / 0.9395, error jitter 0.993 → 0.997 / 0.970 px, frames below
+/// 0.85 9 → 9 / 6. At 0.8 % on all 84 (seeds 1–28): 0.978 → 0.968 %, 0.9374 → 0.9399,
+/// 1.091 → 1.139 px (clips that jump between wrong and right poses, where the filter had
+/// blended the jump), 48 → 29 frames; the walks are unchanged.
+const TOLERANCE: f64 = 0.008;
+
+/// σ (frames) of the Gaussian over which [`adapted`] averages the filter's cost.
+const WINDOW: f64 = 2.0;
+
+/// σ per frame from the filter's costs: `costs[k][t]` is what the filter alone at
+/// `LADDER[k]` σ raises frame t's XOR by, as a share of its mattes' area (at `LADDER`'s last
+/// step, none, it costs nothing). Each frame takes the largest σ whose cost, averaged over
+/// [`WINDOW`], is within [`TOLERANCE`], interpolated linearly between the steps.
+fn adapted(costs: &[Vec<f64>], sigma: f64) -> Vec<f64> {
+    let n = costs.first().map_or(0, Vec::len);
+    let r = (3.0 * WINDOW).ceil() as usize;
+    let averaged = |k: usize, t: usize| {
+        if k == costs.len() {
+            return 0.0;
+        }
+        let (mut sum, mut weights) = (0.0, 0.0);
+        let (lo, hi) = (t.saturating_sub(r), (t + r).min(n - 1));
+        for (s, c) in costs[k].iter().enumerate().take(hi + 1).skip(lo) {
+            let w = (-0.5 * ((s as f64 - t as f64) / WINDOW).powi(2)).exp();
+            sum += w * c;
+            weights += w;
+        }
+        sum / weights
+    };
+    (0..n)
+        .map(|t| {
+            let k = (0..LADDER.len())
+                .find(|&k| averaged(k, t) <= TOLERANCE)
+                .unwrap_or(LADDER.len() - 1);
+            if k == 0 {
+                return sigma;
+            }
+            // Between LADDER[k] (within the tolerance) and LADDER[k − 1] (beyond it).
+            let (within, beyond) = (averaged(k, t), averaged(k - 1, t));
+            let f = ((TOLERANCE - within) / (beyond - within)).clamp(0.0, 1.0);
+            (LADDER[k] + f * (LADDER[k - 1] - LADDER[k])) * sigma
+        })
+        .collect()
 }
 
 /// The DOFs the filters leave as settled: the knees. A knee's flexion turns sharply where the
@@ -113,20 +214,64 @@ impl Clip<'_> {
 /// Leaving the hips or the elbows unfiltered too was worse on walks (4 walks and 4 jogs).
 const UNFILTERED: [&str; 2] = ["l_knee", "r_knee"];
 
-/// The poses of `fits` filtered at `sigma`, the DOFs `kept` (indices) kept and the frames
-/// `held` held ([`smooth::smooth_run`]). In each frame's own
+/// The poses of `fits` filtered at σ `sigma(t)` in frame t, the DOFs `kept` (indices) kept
+/// and the frames `held` held ([`smooth::smooth_run_at`]). In each frame's own
 /// limb labels: where a monocular pass relabelled a limb pair (`relabel`) the two labellings'
 /// poses blend over a few frames. Filtered in the first frame's labels instead (the
 /// relabelled pairs swapped back), the 42 clips' error jitter rose to 2.029 px: a relabel
 /// there mostly exchanged a pair seen side by side (hip abduction on a turn) while the knees
 /// kept their labels.
-fn filtered(fits: &[FrameFit], sigma: f64, kept: &[usize], held: &[bool]) -> Vec<Pose> {
+fn filtered(
+    fits: &[FrameFit],
+    sigma: impl Fn(usize) -> f64,
+    kept: &[usize],
+    held: &[bool],
+) -> Vec<Pose> {
     let poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-    let mut out = smooth::smooth_run(&poses, sigma, held);
+    let mut out = smooth::smooth_run_at(&poses, sigma, held);
     for (o, p) in out.iter_mut().zip(&poses) {
         for &d in kept {
             o.0[d] = p.0[d];
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sigma_is_lowered_where_the_filter_costs_more_than_the_tolerance() {
+        let n = 40;
+        // Frames 20.. cost 4 × the tolerance at σ, 2 × at 0.75 σ, half of it at 0.5 σ.
+        let cost = |level: f64| -> Vec<f64> {
+            (0..n)
+                .map(|t| {
+                    if t < 20 {
+                        0.1 * TOLERANCE
+                    } else {
+                        level * TOLERANCE
+                    }
+                })
+                .collect()
+        };
+        let costs = vec![cost(4.0), cost(2.0), cost(0.5), cost(0.1)];
+        let s = adapted(&costs, 2.0);
+        assert_eq!(s.len(), n);
+        // Far from the change, σ everywhere; where the cost is high, between 0.5 σ and
+        // 0.75 σ, a third of the way (0.5 + (1 − 0.5) / (2 − 0.5) × 0.25).
+        assert_eq!(s[0], 2.0);
+        assert!(
+            (s[n - 1] - 2.0 * (0.5 + 0.25 / 3.0)).abs() < 1e-9,
+            "{}",
+            s[n - 1]
+        );
+        // The window spreads the change over a few frames, monotonically.
+        assert!(s.windows(2).all(|w| w[1] <= w[0] + 1e-12));
+        assert!(s[19] < 2.0 && s[19] > s[n - 1]);
+        // Costs far beyond the tolerance at every step: next to no smoothing.
+        let all = vec![vec![1.0; 5]; 4];
+        assert!(adapted(&all, 2.0).iter().all(|&s| s < 0.01));
+    }
 }
