@@ -541,19 +541,9 @@ fn the_track_does_not_depend_on_the_thread_count() {
 /// "Temporal smoothing").
 #[test]
 fn smoothing_refits_the_filtered_track_to_the_images() {
-    use bodyreshape_core::eval::{evaluate, jitter};
-    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
     use bodyreshape_core::track::smooth::{smooth_track, DEFAULT_SMOOTHING};
     let m = model();
-    let opts = SynthOptions {
-        motion: Motion::Jog,
-        frames: 24,
-        mask_noise: 1.5,
-        ..Default::default()
-    };
-    let scene = Scene::new(m, &opts).unwrap();
-    let truth = scene.track();
-    let (frames, mattes) = scene.tracker_inputs(0);
+    let (truth, frames, mattes) = noisy_jog(1);
     let raw = track_monocular(
         &frames,
         &mattes,
@@ -571,19 +561,7 @@ fn smoothing_refits_the_filtered_track_to_the_images() {
         ..TrackOptions::default()
     };
     let refitted = track_monocular(&frames, &mattes, truth.first_frame, &fixed);
-    let matte = |f: i64| {
-        let i = (f - truth.first_frame) as usize;
-        Some(mattes[i].inside.iter().map(|&b| 255 * b as u8).collect())
-    };
-    let measure = |t: &Track| {
-        let e = evaluate(m, t, Some(&truth), &matte, 0);
-        let j = jitter(m, t, Some(&truth), 0).error_px.unwrap();
-        (
-            e.joint_mean_pct_height.unwrap(),
-            e.mean_iou_truth.unwrap(),
-            j,
-        )
-    };
+    let measure = |t: &Track| accuracy(t, &truth, &mattes);
     let [r, f, s] = [&raw, &filtered, &refitted].map(measure);
     println!("joint error %, IoU vs truth, error jitter px: raw {r:?}, filter {f:?}, refit {s:?}");
     assert!(
@@ -636,19 +614,7 @@ fn smoothing_refits_the_filtered_track_to_the_images() {
 /// mattes show: closer to the truth than σ everywhere, and no more jitter.
 #[test]
 fn adaptive_smoothing_follows_a_jog_closer_than_a_fixed_sigma() {
-    use bodyreshape_core::eval::{evaluate, jitter};
-    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
-    let m = model();
-    let opts = SynthOptions {
-        motion: Motion::Jog,
-        frames: 24,
-        mask_noise: 1.5,
-        seed: 2,
-        ..Default::default()
-    };
-    let scene = Scene::new(m, &opts).unwrap();
-    let truth = scene.track();
-    let (frames, mattes) = scene.tracker_inputs(0);
+    let (truth, frames, mattes) = noisy_jog(2);
     let track = |adaptive_smoothing| {
         let o = TrackOptions {
             adaptive_smoothing,
@@ -656,23 +622,43 @@ fn adaptive_smoothing_follows_a_jog_closer_than_a_fixed_sigma() {
         };
         track_monocular(&frames, &mattes, truth.first_frame, &o)
     };
-    let matte = |f: i64| {
-        let i = (f - truth.first_frame) as usize;
-        Some(mattes[i].inside.iter().map(|&b| 255 * b as u8).collect())
-    };
-    let measure = |t: &Track| {
-        let e = evaluate(m, t, Some(&truth), &matte, 0);
-        let j = jitter(m, t, Some(&truth), 0).error_px.unwrap();
-        (
-            e.joint_mean_pct_height.unwrap(),
-            e.mean_iou_truth.unwrap(),
-            j,
-        )
-    };
-    let [f, a] = [track(false), track(true)].map(|t| measure(&t));
+    let [f, a] = [track(false), track(true)].map(|t| accuracy(&t, &truth, &mattes));
     println!("joint error %, IoU vs truth, error jitter px: fixed σ {f:?}, adaptive {a:?}");
     assert!(
         a.0 < f.0 && a.1 > f.1 && a.2 <= f.2,
         "fixed σ {f:?}, adaptive {a:?}"
     );
+}
+
+/// A 24-frame synthetic jog with 1.5 px matte noise: its true track, frames and mattes.
+fn noisy_jog(seed: u64) -> (Track, Vec<Gray>, Vec<Mask>) {
+    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+    let opts = SynthOptions {
+        motion: Motion::Jog,
+        frames: 24,
+        mask_noise: 1.5,
+        seed,
+        ..Default::default()
+    };
+    let scene = Scene::new(model(), &opts).unwrap();
+    let (frames, mattes) = scene.tracker_inputs(0);
+    (scene.track(), frames, mattes)
+}
+
+/// Mean joint error (% of the body height), mean IoU against the true silhouette and error
+/// jitter (px) of a track of a synthetic clip.
+fn accuracy(t: &Track, truth: &Track, mattes: &[Mask]) -> (f64, f64, f64) {
+    use bodyreshape_core::eval::{evaluate, jitter};
+    let m = model();
+    let matte = |f: i64| {
+        let i = (f - truth.first_frame) as usize;
+        Some(mattes[i].inside.iter().map(|&b| 255 * b as u8).collect())
+    };
+    let e = evaluate(m, t, Some(truth), &matte, 0);
+    let j = jitter(m, t, Some(truth), 0).error_px.unwrap();
+    (
+        e.joint_mean_pct_height.unwrap(),
+        e.mean_iou_truth.unwrap(),
+        j,
+    )
 }
