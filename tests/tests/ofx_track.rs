@@ -106,8 +106,15 @@ fn describes_the_node_in_both_contexts() {
         );
         let cams = p.param_props(ctx, "cameraFile").unwrap();
         assert_eq!(cams.int("OfxParamPropStringFilePathExists", 0), Some(1));
-        let whole = p.param_props(ctx, "wholeRange").unwrap();
-        assert_eq!(whole.int("OfxParamPropDefault", 0), Some(1));
+        for n in ["wholeRange", "adaptiveSmoothing"] {
+            let prm = p.param_props(ctx, n).unwrap();
+            assert_eq!(
+                prm.str("OfxParamPropType", 0).as_deref(),
+                Some("OfxParamTypeBoolean"),
+                "{n}"
+            );
+            assert_eq!(prm.int("OfxParamPropDefault", 0), Some(1), "{n}");
+        }
         for (n, def) in [("firstFrame", 1), ("lastFrame", 100), ("keyframes", 20)] {
             let prm = p.param_props(ctx, n).unwrap();
             assert_eq!(
