@@ -106,9 +106,7 @@ impl Clip<'_> {
         progress("smoothing", n, n);
         Ok(())
     }
-}
 
-impl Clip<'_> {
     /// σ per frame: `sigma` where [`TrackOptions::adaptive_smoothing`] is off, else as
     /// [`adapted`] chooses it from what the filter alone at the steps of [`LADDER`] costs
     /// the silhouette fit: each frame's XOR against its mattes (all views), as a share of
@@ -126,13 +124,16 @@ impl Clip<'_> {
             return vec![sigma; n];
         }
         let rest = self.model.rest_shape(shape);
+        let area: Vec<f64> = (0..n)
+            .map(|t| {
+                let a: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
+                a.max(1) as f64
+            })
+            .collect();
         let xor_share = |poses: &[Pose]| -> Vec<f64> {
             (0..n)
                 .into_par_iter()
-                .map(|t| {
-                    let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
-                    self.xor_score(&rest, &poses[t], t) / area.max(1) as f64
-                })
+                .map(|t| self.xor_score(&rest, &poses[t], t) / area[t])
                 .collect()
         };
         let settled: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
@@ -174,29 +175,34 @@ const WINDOW: f64 = 2.0;
 fn adapted(costs: &[Vec<f64>], sigma: f64) -> Vec<f64> {
     let n = costs.first().map_or(0, Vec::len);
     let r = (3.0 * WINDOW).ceil() as usize;
-    let averaged = |k: usize, t: usize| {
-        if k == costs.len() {
-            return 0.0;
-        }
-        let (mut sum, mut weights) = (0.0, 0.0);
-        let (lo, hi) = (t.saturating_sub(r), (t + r).min(n - 1));
-        for (s, c) in costs[k].iter().enumerate().take(hi + 1).skip(lo) {
-            let w = (-0.5 * ((s as f64 - t as f64) / WINDOW).powi(2)).exp();
-            sum += w * c;
-            weights += w;
-        }
-        sum / weights
+    let average = |cost: &[f64]| -> Vec<f64> {
+        (0..n)
+            .map(|t| {
+                let (mut sum, mut weights) = (0.0, 0.0);
+                let (lo, hi) = (t.saturating_sub(r), (t + r).min(n - 1));
+                for (s, c) in cost.iter().enumerate().take(hi + 1).skip(lo) {
+                    let w = (-0.5 * ((s as f64 - t as f64) / WINDOW).powi(2)).exp();
+                    sum += w * c;
+                    weights += w;
+                }
+                sum / weights
+            })
+            .collect()
     };
+    // One row per step of LADDER; the last, no filter, costs nothing.
+    let mut averaged: Vec<Vec<f64>> = costs.iter().map(|c| average(c)).collect();
+    averaged.push(vec![0.0; n]);
+    let last = LADDER.len() - 1;
     (0..n)
         .map(|t| {
-            let k = (0..LADDER.len())
-                .find(|&k| averaged(k, t) <= TOLERANCE)
-                .unwrap_or(LADDER.len() - 1);
+            let k = (0..last)
+                .find(|&k| averaged[k][t] <= TOLERANCE)
+                .unwrap_or(last);
             if k == 0 {
                 return sigma;
             }
             // Between LADDER[k] (within the tolerance) and LADDER[k − 1] (beyond it).
-            let (within, beyond) = (averaged(k, t), averaged(k - 1, t));
+            let (within, beyond) = (averaged[k][t], averaged[k - 1][t]);
             let f = ((TOLERANCE - within) / (beyond - within)).clamp(0.0, 1.0);
             (LADDER[k] + f * (LADDER[k - 1] - LADDER[k])) * sigma
         })
