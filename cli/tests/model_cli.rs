@@ -6,15 +6,18 @@ fn bodyreshape() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bodyreshape"))
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("br-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+/// A temporary directory, removed when dropped.
+fn tmp() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("br-cli-")
+        .tempdir()
+        .unwrap()
 }
 
 #[test]
 fn report_meets_the_model_acceptance() {
-    let png = tmp("sheet.png");
+    let dir = tmp();
+    let png = dir.path().join("sheet.png");
     let out = bodyreshape()
         .args(["model", "report", "--json", "--png"])
         .arg(&png)
@@ -64,15 +67,16 @@ fn report_meets_the_model_acceptance() {
 
 #[test]
 fn bad_inputs_fail_with_a_clear_message() {
+    let dir = tmp();
     let out = bodyreshape()
         .args(["model", "build", "--assets", "/nonexistent", "--out"])
-        .arg(tmp("x.brm"))
+        .arg(dir.path().join("x.brm"))
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a MakeHuman asset folder"));
 
-    let junk = tmp("junk.brm");
+    let junk = dir.path().join("junk.brm");
     std::fs::write(&junk, b"BRMODEL\0\x01\0\0\0garbage").unwrap();
     let out = bodyreshape()
         .args(["model", "report", "--model"])

@@ -22,10 +22,28 @@ fn ok(args: &[&str]) -> String {
     String::from_utf8(o.stdout).unwrap()
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("br-reshape-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A folder `name`, not yet made, in a temporary directory removed with it.
+struct Scratch {
+    path: PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+fn tmp(name: &str) -> Scratch {
+    let dir = tempfile::Builder::new()
+        .prefix("br-reshape-")
+        .tempdir()
+        .unwrap();
+    Scratch {
+        path: dir.path().join(name),
+        _dir: dir,
+    }
 }
 
 fn s(p: &Path) -> &str {
@@ -38,7 +56,7 @@ fn model() -> BodyModel {
 }
 
 /// A 6-frame 320×180 walk with exact mattes.
-fn clip(name: &str) -> PathBuf {
+fn clip(name: &str) -> Scratch {
     let d = tmp(name);
     ok(&[
         "synth",
