@@ -630,6 +630,49 @@ fn adaptive_smoothing_follows_a_jog_closer_than_a_fixed_sigma() {
     );
 }
 
+/// A turn whose stretch through facing away the turns test takes from its mirror's run (the
+/// features fit it better), a run that crossed the legs over in frames 17–19 (IoU against
+/// the true silhouette down to 0.71): the repair after the turns test mends them, and no
+/// frame falls below 0.85 (mean IoU 0.929 → 0.943, the worst frame 0.713 → 0.915).
+#[test]
+fn a_stretch_taken_from_its_mirror_is_repaired() {
+    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+    let opts = SynthOptions {
+        motion: Motion::Turn,
+        frames: 48,
+        mask_noise: 1.5,
+        seed: 1,
+        ..Default::default()
+    };
+    let scene = Scene::new(model(), &opts).unwrap();
+    let (frames, mattes) = scene.tracker_inputs(0);
+    let truth = scene.track();
+    let t = track_monocular(
+        &frames,
+        &mattes,
+        truth.first_frame,
+        &TrackOptions::default(),
+    );
+    let e = evaluation(&t, &truth, &mattes);
+    let worst = e
+        .frames
+        .iter()
+        .min_by(|a, b| a.iou_truth.unwrap().total_cmp(&b.iou_truth.unwrap()))
+        .unwrap();
+    println!(
+        "mean IoU vs truth {:.4}, worst frame {} at {:.3}",
+        e.mean_iou_truth.unwrap(),
+        worst.frame,
+        worst.iou_truth.unwrap()
+    );
+    assert!(
+        worst.iou_truth.unwrap() >= 0.85,
+        "frame {} at {:.3}",
+        worst.frame,
+        worst.iou_truth.unwrap()
+    );
+}
+
 /// A 24-frame synthetic jog with 1.5 px matte noise: its true track, frames and mattes.
 fn noisy_jog(seed: u64) -> (Track, Vec<Gray>, Vec<Mask>) {
     use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
@@ -648,17 +691,22 @@ fn noisy_jog(seed: u64) -> (Track, Vec<Gray>, Vec<Mask>) {
 /// Mean joint error (% of the body height), mean IoU against the true silhouette and error
 /// jitter (px) of a track of a synthetic clip.
 fn accuracy(t: &Track, truth: &Track, mattes: &[Mask]) -> (f64, f64, f64) {
-    use bodyreshape_core::eval::{evaluate, jitter};
-    let m = model();
-    let matte = |f: i64| {
-        let i = (f - truth.first_frame) as usize;
-        Some(mattes[i].inside.iter().map(|&b| 255 * b as u8).collect())
-    };
-    let e = evaluate(m, t, Some(truth), &matte, 0);
-    let j = jitter(m, t, Some(truth), 0).error_px.unwrap();
+    let e = evaluation(t, truth, mattes);
+    let j = bodyreshape_core::eval::jitter(model(), t, Some(truth), 0)
+        .error_px
+        .unwrap();
     (
         e.joint_mean_pct_height.unwrap(),
         e.mean_iou_truth.unwrap(),
         j,
     )
+}
+
+/// `eval::evaluate` of a track of a synthetic clip against its truth and mattes.
+fn evaluation(t: &Track, truth: &Track, mattes: &[Mask]) -> bodyreshape_core::eval::TrackEval {
+    let matte = |f: i64| {
+        let i = (f - truth.first_frame) as usize;
+        Some(mattes[i].inside.iter().map(|&b| 255 * b as u8).collect())
+    };
+    bodyreshape_core::eval::evaluate(model(), t, Some(truth), &matte, 0)
 }

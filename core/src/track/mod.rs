@@ -1373,11 +1373,17 @@ fn run(
         mean
     };
     let mut fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
-    if opts.repair && inputs.len() == 1 {
+    let repairs = opts.repair && inputs.len() == 1;
+    if repairs {
         fits = clip.repair(&shape, fits, progress, &mut timings)?;
     }
     if opts.turns {
+        let passed: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
         fits = clip.resolve_turns(&shape, fits, progress, &mut timings)?;
+        // A stretch taken from its mirror's run is repaired as the pass was.
+        if repairs && fits.iter().zip(&passed).any(|(f, p)| f.pose != *p) {
+            fits = clip.repair(&shape, fits, progress, &mut timings)?;
+        }
     }
     clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
     let shape = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
