@@ -4,6 +4,7 @@ mod common;
 
 use bodyreshape_core::camera::Camera;
 use bodyreshape_core::model::{Pose, DOFS, POSE_DOFS};
+use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
 use bodyreshape_core::track::kinematics::{apply_step, Kinematics};
 use bodyreshape_core::track::{image::Gray, mask::Mask, track_views, CalibratedView, TrackOptions};
 use bodyreshape_core::trackfile::Track;
@@ -104,7 +105,6 @@ fn prediction_continues_a_turn_and_damps_the_limbs() {
 
 #[test]
 fn calibrated_views_that_do_not_fit_are_named() {
-    use bodyreshape_core::synth::{Scene, SynthOptions};
     let m = model();
     let (w, h) = (96, 64);
     let opts = SynthOptions {
@@ -160,7 +160,6 @@ fn calibrated_views_that_do_not_fit_are_named() {
 
 #[test]
 fn retracking_replaces_one_side_of_the_start_frame_only() {
-    use bodyreshape_core::synth::{Scene, SynthOptions};
     use bodyreshape_core::track::retrack::{retrack, Direction};
     use bodyreshape_core::track::track;
     let m = model();
@@ -276,7 +275,6 @@ fn retracking_replaces_one_side_of_the_start_frame_only() {
 #[test]
 fn the_picked_vertex_is_on_the_visible_surface_under_the_pen() {
     use bodyreshape_core::render::{pick_vertex, visibility, NO_TRIANGLE};
-    use bodyreshape_core::synth::{Scene, SynthOptions};
     let m = model();
     let scene = Scene::new(m, &SynthOptions::default()).unwrap();
     let truth = scene.track();
@@ -352,7 +350,6 @@ fn four_view_jog() -> &'static FourViewJog {
 
 impl FourViewJog {
     fn new() -> Self {
-        use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
         let (w, h, n) = (320, 180, 12);
         let opts = SynthOptions {
             motion: Motion::Jog,
@@ -452,7 +449,6 @@ fn several_views_follow_a_jog_with_a_weaker_smoothness_prior() {
 #[test]
 fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
     use bodyreshape_core::model::skeleton::joint::{L_ELBOW, R_ELBOW};
-    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
     let opts = SynthOptions {
         motion: Motion::Jog,
         frames: 16,
@@ -505,7 +501,6 @@ fn the_arm_prior_keeps_hidden_arms_from_folding_away() {
 /// sweep.
 #[test]
 fn the_track_does_not_depend_on_the_thread_count() {
-    use bodyreshape_core::synth::{Scene, SynthOptions};
     let opts = SynthOptions {
         frames: 34,
         width: 320,
@@ -636,17 +631,7 @@ fn adaptive_smoothing_follows_a_jog_closer_than_a_fixed_sigma() {
 /// frame falls below 0.85 (mean IoU 0.929 → 0.943, the worst frame 0.713 → 0.915).
 #[test]
 fn a_stretch_taken_from_its_mirror_is_repaired() {
-    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
-    let opts = SynthOptions {
-        motion: Motion::Turn,
-        frames: 48,
-        mask_noise: 1.5,
-        seed: 1,
-        ..Default::default()
-    };
-    let scene = Scene::new(model(), &opts).unwrap();
-    let (frames, mattes) = scene.tracker_inputs(0);
-    let truth = scene.track();
+    let (truth, frames, mattes) = noisy_clip(Motion::Turn, 48, 1);
     let t = track_monocular(
         &frames,
         &mattes,
@@ -675,10 +660,15 @@ fn a_stretch_taken_from_its_mirror_is_repaired() {
 
 /// A 24-frame synthetic jog with 1.5 px matte noise: its true track, frames and mattes.
 fn noisy_jog(seed: u64) -> (Track, Vec<Gray>, Vec<Mask>) {
-    use bodyreshape_core::synth::{motion::Motion, Scene, SynthOptions};
+    noisy_clip(Motion::Jog, 24, seed)
+}
+
+/// A synthetic 640×360 clip of `motion`, `frames` frames, with 1.5 px matte noise: its true
+/// track, frames and mattes.
+fn noisy_clip(motion: Motion, frames: usize, seed: u64) -> (Track, Vec<Gray>, Vec<Mask>) {
     let opts = SynthOptions {
-        motion: Motion::Jog,
-        frames: 24,
+        motion,
+        frames,
         mask_noise: 1.5,
         seed,
         ..Default::default()
