@@ -639,22 +639,17 @@ fn a_stretch_taken_from_its_mirror_is_repaired() {
         &TrackOptions::default(),
     );
     let e = evaluation(&t, &truth, &mattes);
-    let worst = e
+    let (mean, worst) = (e.mean_iou_truth.unwrap(), e.min_iou_truth.unwrap());
+    println!("mean IoU vs truth {mean:.4}, worst frame {worst:.3}");
+    let below: Vec<i64> = e
         .frames
         .iter()
-        .min_by(|a, b| a.iou_truth.unwrap().total_cmp(&b.iou_truth.unwrap()))
-        .unwrap();
-    println!(
-        "mean IoU vs truth {:.4}, worst frame {} at {:.3}",
-        e.mean_iou_truth.unwrap(),
-        worst.frame,
-        worst.iou_truth.unwrap()
-    );
+        .filter(|f| f.iou_truth.unwrap() < 0.85)
+        .map(|f| f.frame)
+        .collect();
     assert!(
-        worst.iou_truth.unwrap() >= 0.85,
-        "frame {} at {:.3}",
-        worst.frame,
-        worst.iou_truth.unwrap()
+        worst >= 0.85,
+        "frames {below:?} below 0.85, the worst at {worst:.3}"
     );
 }
 
