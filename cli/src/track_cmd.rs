@@ -66,6 +66,10 @@ pub struct TrackArgs {
     /// are tracked again from their mirror, and it is kept where the features fit it better).
     #[arg(long)]
     no_turns: bool,
+    /// Do not test folded elbows (monocular: an elbow folded through most of the track is
+    /// tried straightened in every frame, and kept so where the silhouettes fit it better).
+    #[arg(long)]
+    no_unfold_elbows: bool,
     /// User pins, a JSON array of `{"frame": N, "view": 0, "vertex": V, "image": [x, y]}`:
     /// model vertex V projects to pixel position (x, y) (origin top-left, pixel centres at
     /// +0.5) at frame N of view 0, 1, … They are fitted with high weight and kept in the
@@ -244,6 +248,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         relabel: !a.no_relabel,
         repair: !a.no_repair,
         turns: !a.no_turns,
+        unfold_elbows: !a.no_unfold_elbows,
         pins: a
             .pins
             .as_deref()

@@ -653,6 +653,33 @@ fn a_stretch_taken_from_its_mirror_is_repaired() {
     );
 }
 
+/// A walk whose right forearm is hidden behind the body in the first frame, which the first
+/// fit folds (1.8 rad against the truth's 0.25–0.5) and every later frame keeps: tried
+/// straightened and settled, the clip's XOR is 9 % lower, and the straight elbow is kept
+/// (its mean error 1.6 → 0.1 rad, mean IoU against the true silhouette 0.9385 → 0.955).
+#[test]
+fn a_folded_hidden_elbow_is_straightened() {
+    let (truth, frames, mattes) = noisy_clip(Motion::Walk, 48, 1);
+    let t = track_monocular(
+        &frames,
+        &mattes,
+        truth.first_frame,
+        &TrackOptions::default(),
+    );
+    let d = Pose::dof("r_elbow").unwrap();
+    let elbow = t
+        .frames
+        .iter()
+        .zip(&truth.frames)
+        .map(|(f, g)| (f.pose.0[d] - g.pose.0[d]).abs())
+        .sum::<f64>()
+        / t.frames.len() as f64;
+    let iou = evaluation(&t, &truth, &mattes).mean_iou_truth.unwrap();
+    println!("right elbow mean error {elbow:.3} rad, mean IoU vs truth {iou:.4}");
+    assert!(elbow < 0.3, "right elbow {elbow:.3} rad off");
+    assert!(iou >= 0.95, "mean IoU vs truth {iou:.4}");
+}
+
 /// A 24-frame synthetic jog with 1.5 px matte noise: its true track, frames and mattes.
 fn noisy_jog(seed: u64) -> (Track, Vec<Gray>, Vec<Mask>) {
     noisy_clip(Motion::Jog, 24, seed)

@@ -3,6 +3,7 @@
 //! every frame with the shape fixed — each frame by local Levenberg-Marquardt from the previous
 //! one and, for sub-chains that stay wrong, a particle search scored by silhouette XOR.
 
+mod elbows;
 pub mod fit;
 pub mod global;
 pub mod image;
@@ -55,6 +56,9 @@ pub struct TrackOptions {
     /// Track the stretches between side views of a monocular track again from their depth
     /// mirror, and keep the mirror where the features fit it better (see `turns`).
     pub turns: bool,
+    /// Try each elbow folded through most of a monocular track straightened, and keep it
+    /// where the clip's silhouettes fit it better (see `elbows`).
+    pub unfold_elbows: bool,
     pub solve_shape: bool,
     /// Rounds of shape refinement after settling: the shape solved again on the keyframes
     /// from the settled poses, and the track settled again with it. The keyframe solve is a
@@ -87,6 +91,7 @@ impl Default for TrackOptions {
             relabel: true,
             repair: true,
             turns: true,
+            unfold_elbows: true,
             solve_shape: true,
             shape_refinements: 8,
             smoothing: smooth::DEFAULT_SMOOTHING,
@@ -1386,6 +1391,9 @@ fn run(
         }
     }
     clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
+    if opts.unfold_elbows && inputs.len() == 1 {
+        fits = clip.unfold_elbows(&shape, fits, progress, &mut timings)?;
+    }
     let shape = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
     let settled = clip.settles(fits.len());
     clip.smooth(&shape, &mut fits, settled, progress, &mut timings)?;
