@@ -656,17 +656,35 @@ fn a_stretch_taken_from_its_mirror_is_repaired() {
 /// A walk whose right forearm is hidden behind the body in the first frame, which the first
 /// fit folds (1.8 rad against the truth's 0.25–0.5) and every later frame keeps: tried
 /// straightened and settled, the clip's XOR is 9 % lower, and the straight elbow is kept
-/// (its mean error 1.6 → 0.1 rad, mean IoU against the true silhouette 0.9385 → 0.955).
+/// (its mean error 1.64 → 0.10 rad, mean IoU against the true silhouette 0.9385 → 0.955).
 #[test]
 fn a_folded_hidden_elbow_is_straightened() {
-    let (truth, frames, mattes) = noisy_clip(Motion::Walk, 48, 1);
+    let (elbow, iou) = elbow_and_iou(Motion::Walk, 1, "r_elbow");
+    assert!(elbow < 0.3, "right elbow {elbow:.3} rad off");
+    assert!(iou >= 0.95, "mean IoU vs truth {iou:.4}");
+}
+
+/// A jog whose right elbow the track held straight (0.29 rad) while the left swung bent as
+/// the truth's both do (1.55): tried at the left's flexion and settled, it is kept (its mean
+/// error 1.24 → 0.15 rad, mean IoU against the true silhouette 0.9416 → 0.9496).
+#[test]
+fn a_straight_elbow_whose_twin_is_bent_is_bent() {
+    let (elbow, iou) = elbow_and_iou(Motion::Jog, 6, "r_elbow");
+    assert!(elbow < 0.4, "right elbow {elbow:.3} rad off");
+    assert!(iou >= 0.945, "mean IoU vs truth {iou:.4}");
+}
+
+/// Tracks a 48-frame noisy clip: the mean error (radians) of elbow `name` and the mean IoU
+/// against the true silhouette.
+fn elbow_and_iou(motion: Motion, seed: u64, name: &str) -> (f64, f64) {
+    let (truth, frames, mattes) = noisy_clip(motion, 48, seed);
     let t = track_monocular(
         &frames,
         &mattes,
         truth.first_frame,
         &TrackOptions::default(),
     );
-    let d = Pose::dof("r_elbow").unwrap();
+    let d = Pose::dof(name).unwrap();
     let elbow = t
         .frames
         .iter()
@@ -675,9 +693,8 @@ fn a_folded_hidden_elbow_is_straightened() {
         .sum::<f64>()
         / t.frames.len() as f64;
     let iou = evaluation(&t, &truth, &mattes).mean_iou_truth.unwrap();
-    println!("right elbow mean error {elbow:.3} rad, mean IoU vs truth {iou:.4}");
-    assert!(elbow < 0.3, "right elbow {elbow:.3} rad off");
-    assert!(iou >= 0.95, "mean IoU vs truth {iou:.4}");
+    println!("{name} mean error {elbow:.3} rad, mean IoU vs truth {iou:.4}");
+    (elbow, iou)
 }
 
 /// A 24-frame synthetic jog with 1.5 px matte noise: its true track, frames and mattes.

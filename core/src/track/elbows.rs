@@ -4,6 +4,8 @@
 //! of a monocular track is tried straightened in every frame and settled with the track; the
 //! clip's silhouette XOR (summed over its frames, which a single frame's cannot judge: a
 //! jog's bent forearm is seen in some frames, a walk's straight one in others) decides.
+//! The other way round, an elbow left straight while its twin is bent (a jog's far forearm
+//! fitted hanging) is tried at the twin's median flexion.
 
 use super::{Clip, FrameFit, Progress, Timings, TrackerError};
 use crate::model::Pose;
@@ -15,10 +17,14 @@ const STRAIGHT: f64 = 0.4;
 /// The straightened track is kept where its summed XOR is lower by this share. On the 42
 /// synthetic clips of seeds 1–14 a straightened walk's fell by 3–9 %, a jog's rose by 6–57 %.
 const MARGIN: f64 = 0.01;
+/// An elbow whose median flexion is below its twin's by more than this (radians) is tried at
+/// the twin's: both arms swing alike in a gait.
+const ASYMMETRY: f64 = 0.8;
 
 impl Clip<'_> {
-    /// `fits` (settled at `shape`) with each folded elbow straightened where the clip's
-    /// silhouettes prefer it (settled again).
+    /// `fits` (settled at `shape`) with each folded elbow straightened, and then an elbow
+    /// held straight while its twin is bent tried at the twin's flexion, each kept where the
+    /// clip's silhouettes prefer it (settled again).
     pub(super) fn unfold_elbows(
         &self,
         shape: &[f64],
@@ -37,23 +43,36 @@ impl Clip<'_> {
                 .sum()
         };
         let mut best = xor(&fits);
-        for name in ["l_elbow", "r_elbow"] {
-            let d = Pose::dof(name).expect("known DOF");
-            let mut flexion: Vec<f64> = fits.iter().map(|f| f.pose.0[d]).collect();
-            flexion.sort_by(f64::total_cmp);
-            if flexion[flexion.len() / 2] <= FOLDED {
-                continue;
-            }
-            // Settled from the straightened poses; the features are matched to the track's
-            // silhouettes as they were (the copy's, until it is settled).
+        let elbows = ["l_elbow", "r_elbow"].map(|n| Pose::dof(n).expect("known DOF"));
+        let median = |fits: &[FrameFit], d: usize| {
+            let mut v: Vec<f64> = fits.iter().map(|f| f.pose.0[d]).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        // A candidate: elbow d at `flexion` in every frame, settled; kept where clearly better.
+        let mut attempt = |fits: &mut Vec<FrameFit>, d: usize, flexion: f64| {
+            // The features are matched to the track's silhouettes as they were (the copy's,
+            // until it is settled).
             let mut tried = fits.clone();
             for f in &mut tried {
-                f.pose.0[d] = STRAIGHT;
+                f.pose.0[d] = flexion;
             }
             self.settle(shape, &mut tried, false, progress, timings)?;
             let x = xor(&tried);
             if x < (1.0 - MARGIN) * best {
-                (fits, best) = (tried, x);
+                (*fits, best) = (tried, x);
+            }
+            Ok::<(), TrackerError>(())
+        };
+        for d in elbows {
+            if median(&fits, d) > FOLDED {
+                attempt(&mut fits, d, STRAIGHT)?;
+            }
+        }
+        for (d, twin) in [(elbows[0], elbows[1]), (elbows[1], elbows[0])] {
+            let bent = median(&fits, twin);
+            if bent - median(&fits, d) > ASYMMETRY {
+                attempt(&mut fits, d, bent)?;
             }
         }
         Ok(fits)
