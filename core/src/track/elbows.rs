@@ -5,7 +5,8 @@
 //! clip's silhouette XOR (summed over its frames, which a single frame's cannot judge: a
 //! jog's bent forearm is seen in some frames, a walk's straight one in others) decides.
 //! The other way round, an elbow left straight while its twin is bent (a jog's far forearm
-//! fitted hanging) is tried at the twin's median flexion.
+//! fitted hanging) is tried at the twin's median flexion, and so is one folded further than
+//! its bent twin (a jog's far forearm folded shut).
 
 use super::{Clip, FrameFit, Progress, Timings, TrackerError};
 use crate::model::Pose;
@@ -20,11 +21,14 @@ const MARGIN: f64 = 0.01;
 /// An elbow whose median flexion is below its twin's by more than this (radians) is tried at
 /// the twin's: both arms swing alike in a gait.
 const ASYMMETRY: f64 = 0.8;
+/// An elbow folded further than its bent twin by more than this (radians) is tried at the
+/// twin's flexion.
+const OVERFOLDED: f64 = 0.4;
 
 impl Clip<'_> {
-    /// `fits` (settled at `shape`) with each folded elbow straightened, and then an elbow
-    /// held straight while its twin is bent tried at the twin's flexion, each kept where the
-    /// clip's silhouettes prefer it (settled again).
+    /// `fits` (settled at `shape`) with each folded elbow straightened, then an elbow held
+    /// straight while its twin is bent, and last one folded further than its bent twin, tried
+    /// at the twin's flexion; each kept where the clip's silhouettes prefer it (settled again).
     pub(super) fn unfold_elbows(
         &self,
         shape: &[f64],
@@ -72,6 +76,12 @@ impl Clip<'_> {
         for (d, twin) in [(elbows[0], elbows[1]), (elbows[1], elbows[0])] {
             let bent = median(&fits, twin);
             if bent - median(&fits, d) > ASYMMETRY {
+                attempt(&mut fits, d, bent)?;
+            }
+        }
+        for (d, twin) in [(elbows[0], elbows[1]), (elbows[1], elbows[0])] {
+            let bent = median(&fits, twin);
+            if bent > FOLDED && median(&fits, d) - bent > OVERFOLDED {
                 attempt(&mut fits, d, bent)?;
             }
         }
