@@ -8,7 +8,7 @@
 //! fitted hanging) is tried at the twin's median flexion, and so is one folded further than
 //! its bent twin (a jog's far forearm folded shut).
 
-use super::{Clip, FrameFit, Progress, Timings, TrackerError};
+use super::{median, Clip, FrameFit, Progress, Timings, TrackerError};
 use crate::model::Pose;
 
 /// An elbow whose median flexion over the clip is above this (radians) is tried straightened.
@@ -46,42 +46,42 @@ impl Clip<'_> {
                 .map(|(t, f)| self.xor_score(&rest, &f.pose, t))
                 .sum()
         };
-        let mut best = xor(&fits);
+        // The clip's XOR as it stands, summed only once a candidate is tried.
+        let mut best: Option<f64> = None;
         let elbows = ["l_elbow", "r_elbow"].map(|n| Pose::dof(n).expect("known DOF"));
-        let median = |fits: &[FrameFit], d: usize| {
-            let mut v: Vec<f64> = fits.iter().map(|f| f.pose.0[d]).collect();
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        // A candidate: elbow d at `flexion` in every frame, settled; kept where clearly better.
-        let mut attempt = |fits: &mut Vec<FrameFit>, d: usize, flexion: f64| {
+        let pairs = [(elbows[0], elbows[1]), (elbows[1], elbows[0])];
+        let flexion =
+            |fits: &[FrameFit], d: usize| median(fits.iter().map(|f| f.pose.0[d]).collect());
+        // A candidate: elbow d at flexion `at` in every frame, settled; kept where clearly better.
+        let mut attempt = |fits: &mut Vec<FrameFit>, d: usize, at: f64| {
+            let before = *best.get_or_insert_with(|| xor(fits));
             // The features are matched to the track's silhouettes as they were (the copy's,
             // until it is settled).
             let mut tried = fits.clone();
             for f in &mut tried {
-                f.pose.0[d] = flexion;
+                f.pose.0[d] = at;
             }
             self.settle(shape, &mut tried, false, progress, timings)?;
             let x = xor(&tried);
-            if x < (1.0 - MARGIN) * best {
-                (*fits, best) = (tried, x);
+            if x < (1.0 - MARGIN) * before {
+                (*fits, best) = (tried, Some(x));
             }
             Ok::<(), TrackerError>(())
         };
         for d in elbows {
-            if median(&fits, d) > FOLDED {
+            if flexion(&fits, d) > FOLDED {
                 attempt(&mut fits, d, STRAIGHT)?;
             }
         }
-        for (d, twin) in [(elbows[0], elbows[1]), (elbows[1], elbows[0])] {
-            let bent = median(&fits, twin);
-            if bent - median(&fits, d) > ASYMMETRY {
+        for (d, twin) in pairs {
+            let bent = flexion(&fits, twin);
+            if bent - flexion(&fits, d) > ASYMMETRY {
                 attempt(&mut fits, d, bent)?;
             }
         }
-        for (d, twin) in [(elbows[0], elbows[1]), (elbows[1], elbows[0])] {
-            let bent = median(&fits, twin);
-            if bent > FOLDED && median(&fits, d) - bent > OVERFOLDED {
+        for (d, twin) in pairs {
+            let bent = flexion(&fits, twin);
+            if bent > FOLDED && flexion(&fits, d) - bent > OVERFOLDED {
                 attempt(&mut fits, d, bent)?;
             }
         }

@@ -1187,6 +1187,12 @@ fn clearly_lower(a: f64, b: f64) -> bool {
     a < (1.0 - DEPTH_SWITCH_MARGIN) * b
 }
 
+/// The upper median of some values (the middle one, or the upper of the two middle ones).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 /// Keyframes spread evenly over the clip.
 pub fn keyframes(n: usize, count: usize) -> Vec<usize> {
     let k = count.clamp(1, n.max(1));

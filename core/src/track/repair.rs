@@ -10,7 +10,7 @@
 //! the jump, often the side before it, where the fit had not yet found its way back, and its
 //! XOR there need not stand out: the [`BEFORE_JUMP`] frames before a jump are a stretch too.
 
-use super::{relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
+use super::{median, relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
 use crate::model::{Pose, POSE_DOFS};
 use crate::track::mask::Mask;
 use std::time::Instant;
@@ -161,12 +161,10 @@ impl Clip<'_> {
 /// of the matte `area` by [`BAD`], joined across gaps of up to [`GAP`] frames.
 fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
     let shares: Vec<f64> = xor.iter().zip(area).map(|(x, a)| x / a).collect();
-    let mut sorted = shares.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
+    let usual = median(shares.clone());
     joined(
         (0..shares.len())
-            .filter(|&t| shares[t] > median + BAD)
+            .filter(|&t| shares[t] > usual + BAD)
             .map(|t| (t, t))
             .collect(),
     )
