@@ -70,6 +70,11 @@ pub struct TrackArgs {
     /// tried straightened in every frame, and kept so where the silhouettes fit it better).
     #[arg(long)]
     no_unfold_elbows: bool,
+    /// Do not test a head held turned (monocular: a head turned more than 0.3 rad from the
+    /// torso through most of the track is tried facing forward in every frame, and kept so
+    /// where the silhouettes fit it better).
+    #[arg(long)]
+    no_face_forward: bool,
     /// User pins, a JSON array of `{"frame": N, "view": 0, "vertex": V, "image": [x, y]}`:
     /// model vertex V projects to pixel position (x, y) (origin top-left, pixel centres at
     /// +0.5) at frame N of view 0, 1, … They are fitted with high weight and kept in the
@@ -249,6 +254,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         repair: !a.no_repair,
         turns: !a.no_turns,
         unfold_elbows: !a.no_unfold_elbows,
+        face_forward: !a.no_face_forward,
         pins: a
             .pins
             .as_deref()

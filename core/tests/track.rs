@@ -659,7 +659,7 @@ fn a_stretch_taken_from_its_mirror_is_repaired() {
 /// (its mean error 1.64 → 0.10 rad, mean IoU against the true silhouette 0.9385 → 0.955).
 #[test]
 fn a_folded_hidden_elbow_is_straightened() {
-    let (elbow, iou) = elbow_and_iou(Motion::Walk, 1, "r_elbow");
+    let (elbow, iou) = dof_error_and_iou(Motion::Walk, 1, "r_elbow");
     assert!(elbow < 0.3, "right elbow {elbow:.3} rad off");
     assert!(iou >= 0.95, "mean IoU vs truth {iou:.4}");
 }
@@ -669,14 +669,24 @@ fn a_folded_hidden_elbow_is_straightened() {
 /// error 1.24 → 0.15 rad, mean IoU against the true silhouette 0.9416 → 0.9496).
 #[test]
 fn a_straight_elbow_whose_twin_is_bent_is_bent() {
-    let (elbow, iou) = elbow_and_iou(Motion::Jog, 6, "r_elbow");
+    let (elbow, iou) = dof_error_and_iou(Motion::Jog, 6, "r_elbow");
     assert!(elbow < 0.4, "right elbow {elbow:.3} rad off");
     assert!(iou >= 0.945, "mean IoU vs truth {iou:.4}");
 }
 
-/// Tracks a 48-frame noisy clip: the mean error (radians) of elbow `name` and the mean IoU
+/// A jog whose head the track held turned at the neck's limit (1.2 rad; the truth's faces
+/// forward) through the whole clip: tried facing forward and settled, it is kept (the turn's
+/// mean error 1.20 → 0.44 rad, mean IoU against the true silhouette 0.907 → 0.929).
+#[test]
+fn a_head_held_turned_is_turned_forward() {
+    let (turn, iou) = dof_error_and_iou(Motion::Jog, 9, "neck.y");
+    assert!(turn < 0.6, "head turn {turn:.3} rad off");
+    assert!(iou >= 0.925, "mean IoU vs truth {iou:.4}");
+}
+
+/// Tracks a 48-frame noisy clip: the mean error (radians) of DOF `name` and the mean IoU
 /// against the true silhouette.
-fn elbow_and_iou(motion: Motion, seed: u64, name: &str) -> (f64, f64) {
+fn dof_error_and_iou(motion: Motion, seed: u64, name: &str) -> (f64, f64) {
     let (truth, frames, mattes) = noisy_clip(motion, 48, seed);
     let t = track_monocular(
         &frames,
@@ -685,7 +695,7 @@ fn elbow_and_iou(motion: Motion, seed: u64, name: &str) -> (f64, f64) {
         &TrackOptions::default(),
     );
     let d = Pose::dof(name).unwrap();
-    let elbow = t
+    let error = t
         .frames
         .iter()
         .zip(&truth.frames)
@@ -693,8 +703,8 @@ fn elbow_and_iou(motion: Motion, seed: u64, name: &str) -> (f64, f64) {
         .sum::<f64>()
         / t.frames.len() as f64;
     let iou = evaluation(&t, &truth, &mattes).mean_iou_truth.unwrap();
-    println!("{name} mean error {elbow:.3} rad, mean IoU vs truth {iou:.4}");
-    (elbow, iou)
+    println!("{name} mean error {error:.3} rad, mean IoU vs truth {iou:.4}");
+    (error, iou)
 }
 
 /// A 24-frame synthetic jog with 1.5 px matte noise: its true track, frames and mattes.

@@ -6,6 +6,7 @@
 mod elbows;
 pub mod fit;
 pub mod global;
+mod head;
 pub mod image;
 pub mod init;
 pub mod kinematics;
@@ -20,6 +21,7 @@ pub mod silhouette;
 pub mod smooth;
 mod smooth_fit;
 mod turns;
+mod whole_clip;
 
 use crate::camera::Camera;
 use crate::model::{BodyModel, Pose};
@@ -59,6 +61,9 @@ pub struct TrackOptions {
     /// Try each elbow folded through most of a monocular track straightened, and keep it
     /// where the clip's silhouettes fit it better (see `elbows`).
     pub unfold_elbows: bool,
+    /// Try a head held turned through most of a monocular track facing forward, and keep it
+    /// where the clip's silhouettes fit it better (see `head`).
+    pub face_forward: bool,
     pub solve_shape: bool,
     /// Rounds of shape refinement after settling: the shape solved again on the keyframes
     /// from the settled poses, and the track settled again with it. The keyframe solve is a
@@ -92,6 +97,7 @@ impl Default for TrackOptions {
             repair: true,
             turns: true,
             unfold_elbows: true,
+            face_forward: true,
             solve_shape: true,
             shape_refinements: 8,
             smoothing: smooth::DEFAULT_SMOOTHING,
@@ -1399,6 +1405,9 @@ fn run(
     clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
     if opts.unfold_elbows && inputs.len() == 1 {
         fits = clip.unfold_elbows(&shape, fits, progress, &mut timings)?;
+    }
+    if opts.face_forward && inputs.len() == 1 {
+        fits = clip.face_forward(&shape, fits, progress, &mut timings)?;
     }
     let shape = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
     let settled = clip.settles(fits.len());
