@@ -50,6 +50,11 @@ pub struct TrackArgs {
     /// second differences of its motion in the image (pixels) as a smoothness term (0 = off).
     #[arg(long, default_value_t = TrackOptions::default().settle)]
     settle: f64,
+    /// Settle at the --settle weight everywhere. By default (monocular, with shape
+    /// refinement) the weight is lowered frame by frame where it would round off fast motion:
+    /// where the settled track fits the mattes clearly worse than a weaker settling's.
+    #[arg(long)]
+    fixed_settling: bool,
     /// Rounds of shape refinement after settling (monocular): the shape solved again on the
     /// keyframes from the settled track, which is then settled again (0 = off).
     #[arg(long, default_value_t = TrackOptions::default().shape_refinements)]
@@ -250,6 +255,7 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         shape_refinements: a.shape_refinements,
         smoothing: a.smooth,
         adaptive_smoothing: !a.fixed_smoothing,
+        adaptive_settling: !a.fixed_settling,
         relabel: !a.no_relabel,
         repair: !a.no_repair,
         turns: !a.no_turns,

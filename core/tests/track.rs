@@ -625,6 +625,28 @@ fn adaptive_smoothing_follows_a_jog_closer_than_a_fixed_sigma() {
     );
 }
 
+/// The default settling lowers its weight where the full weight rounds off a jog's strides
+/// (the mattes show it): closer to the truth than the weight everywhere (jog seed 3, 48
+/// frames: mean joint error 0.456 → 0.441 %, IoU vs the truth 0.9538 → 0.9576, error jitter
+/// 0.997 → 0.880 px).
+#[test]
+fn adaptive_settling_follows_a_jog_closer_than_a_fixed_weight() {
+    let (truth, frames, mattes) = noisy_clip(Motion::Jog, 48, 3);
+    let track = |adaptive_settling| {
+        let o = TrackOptions {
+            adaptive_settling,
+            ..TrackOptions::default()
+        };
+        track_monocular(&frames, &mattes, truth.first_frame, &o)
+    };
+    let [f, a] = [track(false), track(true)].map(|t| accuracy(&t, &truth, &mattes));
+    println!("joint error %, IoU vs truth, error jitter px: fixed weight {f:?}, adaptive {a:?}");
+    assert!(
+        a.0 < f.0 && a.1 > f.1 + 0.002 && a.2 < f.2,
+        "fixed weight {f:?}, adaptive {a:?}"
+    );
+}
+
 /// A turn whose stretch through facing away the turns test takes from its mirror's run (the
 /// features fit it better), a run that crossed the legs over in frames 17–19 (IoU against
 /// the true silhouette down to 0.71): the repair after the turns test mends them, and no

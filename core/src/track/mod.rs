@@ -79,6 +79,11 @@ pub struct TrackOptions {
     /// mattes show as a larger silhouette misfit than fitting noise gives (`smooth_fit`);
     /// off, σ is [`TrackOptions::smoothing`] everywhere.
     pub adaptive_smoothing: bool,
+    /// Lower the settling's weight frame by frame where it rounds off fast motion, which
+    /// the mattes show as a clearly larger silhouette misfit than a weaker settling's (see
+    /// `settle`; decided in the first round of shape refinement, monocular); off, the weight
+    /// is [`TrackOptions::settle`] everywhere.
+    pub adaptive_settling: bool,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
     pub pins: Vec<Pin>,
@@ -102,6 +107,7 @@ impl Default for TrackOptions {
             shape_refinements: 8,
             smoothing: smooth::DEFAULT_SMOOTHING,
             adaptive_smoothing: true,
+            adaptive_settling: true,
             pins: Vec::new(),
         }
     }
@@ -1032,10 +1038,18 @@ impl Clip<'_> {
             return Ok(shape);
         }
         let keys = keyframes(fits.len(), self.opts.keyframes);
-        for _ in 0..self.opts.shape_refinements {
+        // The settling's weight per frame is adapted to the motion in the first round and
+        // kept for the others.
+        let mut shares = None;
+        for round in 0..self.opts.shape_refinements {
             let mut poses: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
             shape = self.solve_shape(&mut poses, &keys, &shape, true, progress, timings)?;
-            self.settle(&shape, fits, false, progress, timings)?;
+            if round == 0 {
+                shares = self.adapt_settling(&shape, fits, progress, timings)?;
+            } else {
+                let shares = shares.as_deref();
+                self.settle_weighted(&shape, fits, false, shares, progress, timings)?;
+            }
         }
         Ok(shape)
     }

@@ -30,6 +30,17 @@ const P: usize = POSE_DOFS;
 /// Levenberg-Marquardt iterations of a settling solve.
 const ITERATIONS: usize = 4;
 
+/// The share of the settling's weight that [`Clip::adapt_settling`] tries, and gives the
+/// frames whose motion the full weight rounds off.
+const WEAK: f64 = 0.3;
+
+/// The share of a frame's matte area by which settling at the full weight may raise its XOR
+/// over settling at [`WEAK`] (averaged over a few frames) before its weight is lowered. In
+/// the first round of shape refinement of synthetic clips (1.5 px matte noise) the cost
+/// averaged 0.0015 and −0.0001 over the frames of walks 1 and 5, 0.0054 on jog 1 and 0.0034
+/// on turn 1.
+const ROUNDING: f64 = 0.0025;
+
 /// Lever arm (metres) at which a joint angle's second difference counts as image motion, about
 /// a limb segment's.
 const LEVER: f64 = 0.3;
@@ -42,6 +53,20 @@ impl Clip<'_> {
         shape: &[f64],
         fits: &mut [FrameFit],
         rendered: bool,
+        progress: Progress,
+        timings: &mut Timings,
+    ) -> Result<(), TrackerError> {
+        self.settle_weighted(shape, fits, rendered, None, progress, timings)
+    }
+
+    /// [`Clip::settle`] with the weight of frame t's second difference at `shares[t]` of the
+    /// full weight (all of it without `shares`).
+    pub(super) fn settle_weighted(
+        &self,
+        shape: &[f64],
+        fits: &mut [FrameFit],
+        rendered: bool,
+        shares: Option<&[f64]>,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
@@ -81,7 +106,13 @@ impl Clip<'_> {
         // frame-to-frame prior is (fit::add_priors).
         let weights = |lin: &[Linearised]| -> Vec<[f64; P]> {
             let k = self.opts.settle * w_frame;
-            lin.iter().map(|l| unit.map(|u| k * l.data * u)).collect()
+            lin.iter()
+                .enumerate()
+                .map(|(t, l)| {
+                    let k = k * shares.map_or(1.0, |s| s[t]);
+                    unit.map(|u| k * l.data * u)
+                })
+                .collect()
         };
         let total = |lin: &[Linearised], poses: &[Pose], w: &[[f64; P]]| {
             lin.iter().map(|l| l.cost).sum::<f64>() + smooth_cost(poses, w)
@@ -126,6 +157,48 @@ impl Clip<'_> {
         timings.local += t0.elapsed().as_secs_f64();
         progress("settling", ITERATIONS, ITERATIONS);
         Ok(())
+    }
+
+    /// Settle `fits` (of a new shape) with the weight adapted per frame to the motion, and
+    /// the shares of the weight taken (None: the full weight everywhere). The track is
+    /// settled at the full weight and at [`WEAK`] of it; a frame whose XOR against its mattes
+    /// the full weight raises by more than [`ROUNDING`] of their area over the weak one's
+    /// (averaged over a few frames, `smooth_fit::adapted`) has its motion rounded off, and
+    /// takes a lower share, down to [`WEAK`]. Where one does, the track is settled again
+    /// from `fits` as given with the shares.
+    pub(super) fn adapt_settling(
+        &self,
+        shape: &[f64],
+        fits: &mut [FrameFit],
+        progress: Progress,
+        timings: &mut Timings,
+    ) -> Result<Option<Vec<f64>>, TrackerError> {
+        let n = fits.len();
+        if !self.opts.adaptive_settling || !self.settles(n) {
+            self.settle(shape, fits, false, progress, timings)?;
+            return Ok(None);
+        }
+        let start = fits.to_vec();
+        let mut weak = fits.to_vec();
+        self.settle(shape, fits, false, progress, timings)?;
+        let all_weak = vec![WEAK; n];
+        self.settle_weighted(shape, &mut weak, false, Some(&all_weak), progress, timings)?;
+        let rest = self.model.rest_shape(shape);
+        let cost: Vec<f64> = (0..n)
+            .into_par_iter()
+            .map(|t| {
+                let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
+                let full = self.xor_score(&rest, &fits[t].pose, t);
+                (full - self.xor_score(&rest, &weak[t].pose, t)) / area.max(1) as f64
+            })
+            .collect();
+        let shares = super::smooth_fit::adapted(&[cost], &[1.0, WEAK], ROUNDING);
+        if shares.iter().all(|&s| s >= 1.0) {
+            return Ok(None);
+        }
+        fits.clone_from_slice(&start);
+        self.settle_weighted(shape, fits, false, Some(&shares), progress, timings)?;
+        Ok(Some(shares))
     }
 
     /// Whether [`Clip::settle`] solves a track of `n` frames: settling is on, and there is a

@@ -145,7 +145,10 @@ impl Clip<'_> {
                 x.iter().zip(&own).map(|(a, b)| a - b).collect()
             })
             .collect();
-        adapted(&costs, sigma)
+        adapted(&costs, &LADDER, TOLERANCE)
+            .iter()
+            .map(|k| k * sigma)
+            .collect()
     }
 }
 
@@ -168,11 +171,13 @@ const TOLERANCE: f64 = 0.008;
 /// σ (frames) of the Gaussian over which [`adapted`] averages the filter's cost.
 const WINDOW: f64 = 2.0;
 
-/// σ per frame from the filter's costs: `costs[k][t]` is what the filter alone at
-/// `LADDER[k]` σ raises frame t's XOR by, as a share of its mattes' area (at `LADDER`'s last
-/// step, none, it costs nothing). Each frame takes the largest σ whose cost, averaged over
-/// [`WINDOW`], is within [`TOLERANCE`], interpolated linearly between the steps.
-fn adapted(costs: &[Vec<f64>], sigma: f64) -> Vec<f64> {
+/// A weight per frame, as a share of the full one, from what the steps of `ladder` cost:
+/// `costs[k][t]` is what `ladder[k]` (decreasing from 1) raises frame t's XOR by over the
+/// last step, as a share of its mattes' area (the last step costs nothing). Each frame takes
+/// the largest step whose cost, averaged over [`WINDOW`], is within `tolerance`,
+/// interpolated linearly between the steps. Here the steps are the filter's σ
+/// ([`LADDER`] within [`TOLERANCE`]); settling's weight is adapted so too (`settle`).
+pub(super) fn adapted(costs: &[Vec<f64>], ladder: &[f64], tolerance: f64) -> Vec<f64> {
     let n = costs.first().map_or(0, Vec::len);
     let r = (3.0 * WINDOW).ceil() as usize;
     let average = |cost: &[f64]| -> Vec<f64> {
@@ -189,22 +194,22 @@ fn adapted(costs: &[Vec<f64>], sigma: f64) -> Vec<f64> {
             })
             .collect()
     };
-    // One row per step of LADDER; the last, no filter, costs nothing.
+    // One row per step of the ladder; the last costs nothing.
     let mut averaged: Vec<Vec<f64>> = costs.iter().map(|c| average(c)).collect();
     averaged.push(vec![0.0; n]);
-    let last = LADDER.len() - 1;
+    let last = ladder.len() - 1;
     (0..n)
         .map(|t| {
             let k = (0..last)
-                .find(|&k| averaged[k][t] <= TOLERANCE)
+                .find(|&k| averaged[k][t] <= tolerance)
                 .unwrap_or(last);
             if k == 0 {
-                return sigma;
+                return ladder[0];
             }
-            // Between LADDER[k] (within the tolerance) and LADDER[k − 1] (beyond it).
+            // Between ladder[k] (within the tolerance) and ladder[k − 1] (beyond it).
             let (within, beyond) = (averaged[k][t], averaged[k - 1][t]);
-            let f = ((TOLERANCE - within) / (beyond - within)).clamp(0.0, 1.0);
-            (LADDER[k] + f * (LADDER[k - 1] - LADDER[k])) * sigma
+            let f = ((tolerance - within) / (beyond - within)).clamp(0.0, 1.0);
+            ladder[k] + f * (ladder[k - 1] - ladder[k])
         })
         .collect()
 }
@@ -263,7 +268,10 @@ mod tests {
                 .collect()
         };
         let costs = vec![cost(4.0), cost(2.0), cost(0.5), cost(0.1)];
-        let s = adapted(&costs, 2.0);
+        let s: Vec<f64> = adapted(&costs, &LADDER, TOLERANCE)
+            .iter()
+            .map(|k| k * 2.0)
+            .collect();
         assert_eq!(s.len(), n);
         // Far from the change, σ everywhere; where the cost is high, between 0.5 σ and
         // 0.75 σ, a third of the way (0.5 + (1 − 0.5) / (2 − 0.5) × 0.25).
@@ -278,6 +286,6 @@ mod tests {
         assert!(s[19] < 2.0 && s[19] > s[n - 1]);
         // Costs far beyond the tolerance at every step: next to no smoothing.
         let all = vec![vec![1.0; 5]; 4];
-        assert!(adapted(&all, 2.0).iter().all(|&s| s < 0.01));
+        assert!(adapted(&all, &LADDER, TOLERANCE).iter().all(|&s| s < 0.005));
     }
 }
