@@ -38,7 +38,10 @@ const WEAK: f64 = 0.3;
 /// over settling at [`WEAK`] (averaged over a few frames) before its weight is lowered. In
 /// the first round of shape refinement of synthetic clips (1.5 px matte noise) the cost
 /// averaged 0.0015 and −0.0001 over the frames of walks 1 and 5, 0.0054 on jog 1 and 0.0034
-/// on turn 1.
+/// on turn 1. On 84 synthetic clips (walk / jog / turn, seeds 1–28), against the full weight
+/// everywhere: mean joint error 0.912 → 0.907 %, IoU against the true silhouette 0.9434 →
+/// 0.9452 (the jogs 0.9356 → 0.9401), frames below 0.85 17 → 8, error jitter 1.102 →
+/// 1.193 px (the walks 0.645 → 0.662).
 const ROUNDING: f64 = 0.0025;
 
 /// Lever arm (metres) at which a joint angle's second difference counts as image motion, about
