@@ -609,15 +609,7 @@ fn smoothing_refits_the_filtered_track_to_the_images() {
 /// mattes show: closer to the truth than σ everywhere, and no more jitter.
 #[test]
 fn adaptive_smoothing_follows_a_jog_closer_than_a_fixed_sigma() {
-    let (truth, frames, mattes) = noisy_jog(2);
-    let track = |adaptive_smoothing| {
-        let o = TrackOptions {
-            adaptive_smoothing,
-            ..TrackOptions::default()
-        };
-        track_monocular(&frames, &mattes, truth.first_frame, &o)
-    };
-    let [f, a] = [track(false), track(true)].map(|t| accuracy(&t, &truth, &mattes));
+    let [f, a] = off_and_on(noisy_jog(2), |o, on| o.adaptive_smoothing = on);
     println!("joint error %, IoU vs truth, error jitter px: fixed σ {f:?}, adaptive {a:?}");
     assert!(
         a.0 < f.0 && a.1 > f.1 && a.2 <= f.2,
@@ -631,15 +623,9 @@ fn adaptive_smoothing_follows_a_jog_closer_than_a_fixed_sigma() {
 /// 0.997 → 0.880 px).
 #[test]
 fn adaptive_settling_follows_a_jog_closer_than_a_fixed_weight() {
-    let (truth, frames, mattes) = noisy_clip(Motion::Jog, 48, 3);
-    let track = |adaptive_settling| {
-        let o = TrackOptions {
-            adaptive_settling,
-            ..TrackOptions::default()
-        };
-        track_monocular(&frames, &mattes, truth.first_frame, &o)
-    };
-    let [f, a] = [track(false), track(true)].map(|t| accuracy(&t, &truth, &mattes));
+    let [f, a] = off_and_on(noisy_clip(Motion::Jog, 48, 3), |o, on| {
+        o.adaptive_settling = on
+    });
     println!("joint error %, IoU vs truth, error jitter px: fixed weight {f:?}, adaptive {a:?}");
     assert!(
         a.0 < f.0 && a.1 > f.1 + 0.002 && a.2 < f.2,
@@ -727,6 +713,21 @@ fn dof_error_and_iou(motion: Motion, seed: u64, name: &str) -> (f64, f64) {
     let iou = evaluation(&t, &truth, &mattes).mean_iou_truth.unwrap();
     println!("{name} mean error {error:.3} rad, mean IoU vs truth {iou:.4}");
     (error, iou)
+}
+
+/// Mean joint error, IoU against the true silhouette and error jitter ([`accuracy`]) of a
+/// synthetic clip (its true track, frames and mattes) tracked with an option `set` off, then
+/// on.
+fn off_and_on(
+    (truth, frames, mattes): (Track, Vec<Gray>, Vec<Mask>),
+    set: fn(&mut TrackOptions, bool),
+) -> [(f64, f64, f64); 2] {
+    [false, true].map(|on| {
+        let mut o = TrackOptions::default();
+        set(&mut o, on);
+        let t = track_monocular(&frames, &mattes, truth.first_frame, &o);
+        accuracy(&t, &truth, &mattes)
+    })
 }
 
 /// A 24-frame synthetic jog with 1.5 px matte noise: its true track, frames and mattes.
