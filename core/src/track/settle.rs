@@ -9,6 +9,8 @@
 //! linearisation gives its normal equations; the second differences couple frames two apart,
 //! so the joint system is banded (three frames' DOFs wide) and is solved by a banded Cholesky
 //! factorisation. Unlike a filter, the solve smooths a DOF by how weakly the images hold it.
+//! Its weight can be lowered frame by frame where it rounds off fast motion
+//! ([`Clip::adapt_settling`]).
 //! It replaced red-black Gauss-Seidel sweeps of per-frame refits anchored at their
 //! neighbours' midpoint (the same energy, a DOF's second difference at the frame-to-frame
 //! prior's unit weight): on 42 synthetic clips (walk / jog / turn, seeds 1–14, 1.5 px matte
