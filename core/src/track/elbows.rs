@@ -8,7 +8,7 @@
 //! its bent twin (a jog's far forearm folded shut).
 
 use super::whole_clip::WholeClip;
-use super::{Clip, FrameFit, Progress, Timings, TrackerError};
+use super::{FrameFit, Progress, Timings, TrackerError};
 use crate::model::Pose;
 
 /// An elbow whose median flexion over the clip is above this (radians) is tried straightened.
@@ -22,39 +22,37 @@ const ASYMMETRY: f64 = 0.8;
 /// twin's flexion.
 const OVERFOLDED: f64 = 0.4;
 
-impl Clip<'_> {
-    /// `fits` (settled at `shape`) with each folded elbow straightened, then an elbow held
+impl WholeClip<'_, '_> {
+    /// `fits` (settled at the shape) with each folded elbow straightened, then an elbow held
     /// straight while its twin is bent, and last one folded further than its bent twin, tried
     /// at the twin's flexion; each kept where the clip's silhouettes prefer it (settled again).
     pub(super) fn unfold_elbows(
-        &self,
-        shape: &[f64],
+        &mut self,
         mut fits: Vec<FrameFit>,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
-        if !self.settles(fits.len()) {
+        if !self.clip.settles(fits.len()) {
             return Ok(fits);
         }
-        let mut clip = WholeClip::new(self, shape);
         let elbows = ["l_elbow", "r_elbow"].map(|n| Pose::dof(n).expect("known DOF"));
         let pairs = [(elbows[0], elbows[1]), (elbows[1], elbows[0])];
         let flexion = WholeClip::median;
         for d in elbows {
             if flexion(&fits, d) > FOLDED {
-                clip.attempt(&mut fits, &[(d, STRAIGHT)], progress, timings)?;
+                self.attempt(&mut fits, &[(d, STRAIGHT)], progress, timings)?;
             }
         }
         for (d, twin) in pairs {
             let bent = flexion(&fits, twin);
             if bent - flexion(&fits, d) > ASYMMETRY {
-                clip.attempt(&mut fits, &[(d, bent)], progress, timings)?;
+                self.attempt(&mut fits, &[(d, bent)], progress, timings)?;
             }
         }
         for (d, twin) in pairs {
             let bent = flexion(&fits, twin);
             if bent > FOLDED && flexion(&fits, d) - bent > OVERFOLDED {
-                clip.attempt(&mut fits, &[(d, bent)], progress, timings)?;
+                self.attempt(&mut fits, &[(d, bent)], progress, timings)?;
             }
         }
         Ok(fits)

@@ -5,26 +5,25 @@
 //! ([`super::whole_clip`]).
 
 use super::whole_clip::WholeClip;
-use super::{Clip, FrameFit, Progress, Timings, TrackerError};
+use super::{FrameFit, Progress, Timings, TrackerError};
 use crate::model::Pose;
 
 /// A head whose median turn over the clip is further than this from the torso's (radians) is
 /// tried facing forward.
 const TURNED: f64 = 0.3;
 
-impl Clip<'_> {
-    /// `fits` (settled at `shape`) with a head held turned tried facing forward, kept where
+impl WholeClip<'_, '_> {
+    /// `fits` (settled at the shape) with a head held turned tried facing forward, kept where
     /// the clip's silhouettes prefer it (settled again).
     pub(super) fn face_forward(
-        &self,
-        shape: &[f64],
+        &mut self,
         mut fits: Vec<FrameFit>,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
         let turn = Pose::dof("neck.y").expect("known DOF");
-        if self.settles(fits.len()) && WholeClip::median(&fits, turn).abs() > TURNED {
-            WholeClip::new(self, shape).attempt(&mut fits, &[(turn, 0.0)], progress, timings)?;
+        if self.clip.settles(fits.len()) && WholeClip::median(&fits, turn).abs() > TURNED {
+            self.attempt(&mut fits, &[(turn, 0.0)], progress, timings)?;
         }
         Ok(fits)
     }

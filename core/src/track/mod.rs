@@ -33,6 +33,7 @@ use mask::Mask;
 use std::ops::RangeInclusive;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
+use whole_clip::WholeClip;
 
 #[derive(Clone, Debug)]
 pub struct TrackOptions {
@@ -548,6 +549,18 @@ impl Clip<'_> {
     fn xor_score(&self, rest: &crate::model::RestShape, pose: &Pose, t: usize) -> f64 {
         let no_features = vec![Vec::new(); self.views.len()];
         self.global_score(rest, pose, t, &no_features, None)
+    }
+
+    /// Each frame's [`Clip::xor_score`] at `poses[t]`, as a share of its mattes' area.
+    fn xor_shares(&self, rest: &crate::model::RestShape, poses: &[Pose]) -> Vec<f64> {
+        use rayon::prelude::*;
+        (0..poses.len())
+            .into_par_iter()
+            .map(|t| {
+                let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
+                self.xor_score(rest, &poses[t], t) / area.max(1) as f64
+            })
+            .collect()
     }
 
     /// Every view's target at frame t; `anchor` holds the pose near it (smoothness prior).
@@ -1417,11 +1430,14 @@ fn run(
         }
     }
     clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
-    if opts.unfold_elbows && inputs.len() == 1 {
-        fits = clip.unfold_elbows(&shape, fits, progress, &mut timings)?;
-    }
-    if opts.face_forward && inputs.len() == 1 {
-        fits = clip.face_forward(&shape, fits, progress, &mut timings)?;
+    if inputs.len() == 1 {
+        let mut whole = WholeClip::new(&clip, &shape);
+        if opts.unfold_elbows {
+            fits = whole.unfold_elbows(fits, progress, &mut timings)?;
+        }
+        if opts.face_forward {
+            fits = whole.face_forward(fits, progress, &mut timings)?;
+        }
     }
     let shape = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
     let settled = clip.settles(fits.len());

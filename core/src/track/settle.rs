@@ -189,14 +189,10 @@ impl Clip<'_> {
         let all_weak = vec![WEAK; n];
         self.settle_weighted(shape, &mut weak, false, Some(&all_weak), progress, timings)?;
         let rest = self.model.rest_shape(shape);
-        let cost: Vec<f64> = (0..n)
-            .into_par_iter()
-            .map(|t| {
-                let area: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
-                let full = self.xor_score(&rest, &fits[t].pose, t);
-                (full - self.xor_score(&rest, &weak[t].pose, t)) / area.max(1) as f64
-            })
-            .collect();
+        let poses = |fits: &[FrameFit]| -> Vec<Pose> { fits.iter().map(|f| f.pose).collect() };
+        let full = self.xor_shares(&rest, &poses(fits));
+        let weak = self.xor_shares(&rest, &poses(&weak));
+        let cost: Vec<f64> = full.iter().zip(&weak).map(|(f, w)| f - w).collect();
         let shares = super::smooth_fit::adapted(&[cost], &[1.0, WEAK], ROUNDING);
         if shares.iter().all(|&s| s >= 1.0) {
             return Ok(None);

@@ -124,24 +124,12 @@ impl Clip<'_> {
             return vec![sigma; n];
         }
         let rest = self.model.rest_shape(shape);
-        let area: Vec<f64> = (0..n)
-            .map(|t| {
-                let a: usize = self.views.iter().map(|v| v.mattes[t].area()).sum();
-                a.max(1) as f64
-            })
-            .collect();
-        let xor_share = |poses: &[Pose]| -> Vec<f64> {
-            (0..n)
-                .into_par_iter()
-                .map(|t| self.xor_score(&rest, &poses[t], t) / area[t])
-                .collect()
-        };
         let settled: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-        let own = xor_share(&settled);
+        let own = self.xor_shares(&rest, &settled);
         let costs: Vec<Vec<f64>> = LADDER[..LADDER.len() - 1]
             .iter()
             .map(|&k| {
-                let x = xor_share(&filtered(fits, |_| k * sigma, kept, held));
+                let x = self.xor_shares(&rest, &filtered(fits, |_| k * sigma, kept, held));
                 x.iter().zip(&own).map(|(a, b)| a - b).collect()
             })
             .collect();

@@ -3,7 +3,7 @@
 //! (summed over its frames) is clearly lower. A single frame cannot judge what these
 //! candidates change (a jog's bent forearm is seen in some frames, a walk's straight one in
 //! others; a head's turn shows only in its profile); the whole clip can. Used by
-//! [`Clip::unfold_elbows`] and [`Clip::face_forward`].
+//! [`WholeClip::unfold_elbows`] and [`WholeClip::face_forward`].
 
 use super::{median, Clip, FrameFit, Progress, Timings, TrackerError};
 use crate::model::RestShape;
@@ -13,9 +13,10 @@ use crate::model::RestShape;
 /// 6–57 %.
 const MARGIN: f64 = 0.01;
 
-/// The candidates tried on one track, and its clip XOR as it stands.
+/// The candidates tried on one track, and its clip XOR as it stands (shared by the stages
+/// that try them).
 pub(super) struct WholeClip<'c, 'm> {
-    clip: &'c Clip<'m>,
+    pub(super) clip: &'c Clip<'m>,
     shape: &'c [f64],
     rest: RestShape,
     /// The clip's XOR, summed only once a candidate is tried.
