@@ -190,9 +190,9 @@ impl Clip<'_> {
         self.settle_weighted(shape, &mut weak, false, Some(&all_weak), progress, timings)?;
         let rest = self.model.rest_shape(shape);
         let poses = |fits: &[FrameFit]| -> Vec<Pose> { fits.iter().map(|f| f.pose).collect() };
-        let full = self.xor_shares(&rest, &poses(fits));
-        let weak = self.xor_shares(&rest, &poses(&weak));
-        let cost: Vec<f64> = full.iter().zip(&weak).map(|(f, w)| f - w).collect();
+        let at_full = self.xor_shares(&rest, &poses(fits));
+        let at_weak = self.xor_shares(&rest, &poses(&weak));
+        let cost: Vec<f64> = at_full.iter().zip(&at_weak).map(|(f, w)| f - w).collect();
         let shares = super::smooth_fit::adapted(&[cost], &[1.0, WEAK], ROUNDING);
         if shares.iter().all(|&s| s >= 1.0) {
             return Ok(None);
