@@ -633,6 +633,21 @@ fn adaptive_settling_follows_a_jog_closer_than_a_fixed_weight() {
     );
 }
 
+/// The last settling solved closer to its minimum (12 Levenberg-Marquardt iterations in place
+/// of 4) fits a jog closer (jog seed 3, 48 frames: joint error 0.441 → 0.420 %, IoU against
+/// the true silhouette 0.9576 → 0.9591, error jitter 0.880 → 0.857 px).
+#[test]
+fn the_last_settling_run_longer_fits_a_jog_closer() {
+    let [short, long] = off_and_on(noisy_clip(Motion::Jog, 48, 3), |o, on| {
+        o.final_settling = if on { 12 } else { 4 }
+    });
+    println!("joint error %, IoU vs truth, error jitter px: 4 iterations {short:?}, 12 {long:?}");
+    assert!(
+        long.0 < short.0 && long.1 > short.1 + 0.001,
+        "4 iterations {short:?}, 12 {long:?}"
+    );
+}
+
 /// A turn whose stretch through facing away the turns test takes from its mirror's run (the
 /// features fit it better), a run that crossed the legs over in frames 17–19 (IoU against
 /// the true silhouette down to 0.71): the repair after the turns test mends them, and no

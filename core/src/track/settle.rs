@@ -30,7 +30,17 @@ use std::time::Instant;
 const P: usize = POSE_DOFS;
 
 /// Levenberg-Marquardt iterations of a settling solve.
-const ITERATIONS: usize = 4;
+pub(super) const ITERATIONS: usize = 4;
+
+/// Levenberg-Marquardt iterations of the last settling of the shape refinement
+/// ([`super::TrackOptions::final_settling`]). Four leave that solve short of its minimum. On
+/// 84 synthetic clips (walk / jog / turn, seeds 1–28, 48 frames, 1.5 px matte noise) twelve
+/// took the mean joint error 0.907 → 0.903 % and the IoU against the true silhouette 0.9452 →
+/// 0.9457 (higher on 58 clips, lower on 22, by 0.0008 at most), error jitter 1.193 → 1.186 px;
+/// the tennis clip's 5 orderings all rose (mean IoU against the masks 0.7696 → 0.7769). Eight
+/// in every settling gained more on jogs (jogs 1–3 0.9454 → 0.9497) but lost on walks and
+/// took ×1.3–1.6 the time.
+pub(super) const FINAL_ITERATIONS: usize = 12;
 
 /// The share of the settling's weight that [`Clip::adapt_settling`] tries, and gives the
 /// frames whose motion the full weight rounds off.
@@ -61,17 +71,20 @@ impl Clip<'_> {
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
-        self.settle_weighted(shape, fits, rendered, None, progress, timings)
+        self.settle_weighted(shape, fits, rendered, None, ITERATIONS, progress, timings)
     }
 
     /// [`Clip::settle`] with the weight of frame t's second difference at `shares[t]` of the
-    /// full weight (all of it without `shares`).
+    /// full weight (all of it without `shares`), in `iterations` Levenberg-Marquardt
+    /// iterations.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn settle_weighted(
         &self,
         shape: &[f64],
         fits: &mut [FrameFit],
         rendered: bool,
         shares: Option<&[f64]>,
+        iterations: usize,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
@@ -126,8 +139,8 @@ impl Clip<'_> {
         let mut cost = total(&lin, &poses, &w);
         let mut mu = 1e-3;
         let mut done = 0;
-        while done < ITERATIONS && mu <= 1e4 {
-            if !progress("settling", done, ITERATIONS) {
+        while done < iterations && mu <= 1e4 {
+            if !progress("settling", done, iterations) {
                 return Err(TrackerError::Aborted);
             }
             let Some(step) = solve_step(&lin, &poses, &w, mu) else {
@@ -160,7 +173,7 @@ impl Clip<'_> {
             (f.pose, f.error, f.views) = (p, l.error, l.views);
         }
         timings.local += t0.elapsed().as_secs_f64();
-        progress("settling", ITERATIONS, ITERATIONS);
+        progress("settling", iterations, iterations);
         Ok(())
     }
 
@@ -187,7 +200,15 @@ impl Clip<'_> {
         let mut weak = fits.to_vec();
         self.settle(shape, fits, false, progress, timings)?;
         let all_weak = vec![WEAK; n];
-        self.settle_weighted(shape, &mut weak, false, Some(&all_weak), progress, timings)?;
+        self.settle_weighted(
+            shape,
+            &mut weak,
+            false,
+            Some(&all_weak),
+            ITERATIONS,
+            progress,
+            timings,
+        )?;
         let rest = self.model.rest_shape(shape);
         let poses = |fits: &[FrameFit]| -> Vec<Pose> { fits.iter().map(|f| f.pose).collect() };
         let at_full = self.xor_shares(&rest, &poses(fits));
@@ -198,7 +219,15 @@ impl Clip<'_> {
             return Ok(None);
         }
         fits.clone_from_slice(&start);
-        self.settle_weighted(shape, fits, false, Some(&shares), progress, timings)?;
+        self.settle_weighted(
+            shape,
+            fits,
+            false,
+            Some(&shares),
+            ITERATIONS,
+            progress,
+            timings,
+        )?;
         Ok(Some(shares))
     }
 
