@@ -56,7 +56,7 @@ pub struct TrackArgs {
     #[arg(long)]
     fixed_settling: bool,
     /// Levenberg-Marquardt iterations of the last settling, after the last round of shape
-    /// refinement (the others take 4).
+    /// refinement (the others take 4); no effect with fewer than 2 rounds.
     #[arg(long, default_value_t = TrackOptions::default().final_settling)]
     final_settling: usize,
     /// Rounds of shape refinement after settling (monocular): the shape solved again on the

@@ -87,7 +87,8 @@ pub struct TrackOptions {
     pub adaptive_settling: bool,
     /// Levenberg-Marquardt iterations of the last shape refinement round's settling (the
     /// others take `settle::ITERATIONS`): the track's poses as the smoothing gets them,
-    /// solved closer to the minimum.
+    /// solved closer to the minimum. The first round's settling is the adapted one
+    /// ([`TrackOptions::adaptive_settling`]), so with fewer than 2 rounds this has no effect.
     pub final_settling: usize,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
