@@ -43,9 +43,6 @@ pub struct TrackBench {
     /// Rounds of shape refinement (as `track --shape-refinements`), to time it side by side.
     #[arg(long, default_value_t = TrackOptions::default().shape_refinements)]
     pub shape_refinements: usize,
-    /// Iterations of the last settling (as `track --final-settling`), to time it side by side.
-    #[arg(long, default_value_t = TrackOptions::default().final_settling)]
-    pub final_settling: usize,
 }
 
 fn synthetic(b: &TrackBench) -> Result<(Vec<Gray>, Vec<Mask>), String> {
@@ -86,7 +83,6 @@ pub fn run(b: &TrackBench) -> Result<(), String> {
         &TrackOptions {
             repair: !b.no_repair,
             shape_refinements: b.shape_refinements,
-            final_settling: b.final_settling,
             ..Default::default()
         },
         &|_, _, _| true,

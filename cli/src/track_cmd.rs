@@ -55,10 +55,6 @@ pub struct TrackArgs {
     /// where the settled track fits the mattes clearly worse than a weaker settling's.
     #[arg(long)]
     fixed_settling: bool,
-    /// Levenberg-Marquardt iterations of the last settling, after the last round of shape
-    /// refinement (the others take 4); no effect with fewer than 2 rounds.
-    #[arg(long, default_value_t = TrackOptions::default().final_settling)]
-    final_settling: usize,
     /// Rounds of shape refinement after settling (monocular): the shape solved again on the
     /// keyframes from the settled track, which is then settled again (0 = off).
     #[arg(long, default_value_t = TrackOptions::default().shape_refinements)]
@@ -260,7 +256,6 @@ pub fn run_track(a: TrackArgs) -> Result<(), String> {
         smoothing: a.smooth,
         adaptive_smoothing: !a.fixed_smoothing,
         adaptive_settling: !a.fixed_settling,
-        final_settling: a.final_settling,
         relabel: !a.no_relabel,
         repair: !a.no_repair,
         turns: !a.no_turns,

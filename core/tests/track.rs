@@ -633,18 +633,25 @@ fn adaptive_settling_follows_a_jog_closer_than_a_fixed_weight() {
     );
 }
 
-/// The last settling solved closer to its minimum (12 Levenberg-Marquardt iterations in place
-/// of 4) fits a jog closer (jog seed 3, 48 frames: joint error 0.441 → 0.420 %, IoU against
-/// the true silhouette 0.9576 → 0.9591, error jitter 0.880 → 0.857 px).
+/// Settling counts the steps it takes as its iterations, not the trials its cost rejects: a
+/// jog (seed 8, 48 frames) whose frame 32 settled at 0.838 of IoU against the true
+/// silhouette keeps every frame above 0.85 (the worst 0.886; mean IoU 0.9132 → 0.9151, joint
+/// error 1.432 → 1.345 %, error jitter 3.01 → 1.39 px).
 #[test]
-fn the_last_settling_run_longer_fits_a_jog_closer() {
-    let [short, long] = off_and_on(noisy_clip(Motion::Jog, 48, 3), |o, on| {
-        o.final_settling = if on { 12 } else { 4 }
-    });
-    println!("joint error %, IoU vs truth, error jitter px: 4 iterations {short:?}, 12 {long:?}");
+fn settling_counts_the_steps_it_takes() {
+    let (truth, frames, mattes) = noisy_clip(Motion::Jog, 48, 8);
+    let t = track_monocular(
+        &frames,
+        &mattes,
+        truth.first_frame,
+        &TrackOptions::default(),
+    );
+    let e = evaluation(&t, &truth, &mattes);
+    let (mean, worst) = (e.mean_iou_truth.unwrap(), e.min_iou_truth.unwrap());
+    println!("mean IoU vs truth {mean:.4}, worst frame {worst:.3}");
     assert!(
-        long.0 < short.0 && long.1 > short.1 + 0.001,
-        "4 iterations {short:?}, 12 {long:?}"
+        worst >= 0.85 && mean > 0.914,
+        "mean IoU vs truth {mean:.4}, worst frame {worst:.3}"
     );
 }
 

@@ -85,11 +85,6 @@ pub struct TrackOptions {
     /// `settle`; decided in the first round of shape refinement, monocular); off, the weight
     /// is [`TrackOptions::settle`] everywhere.
     pub adaptive_settling: bool,
-    /// Levenberg-Marquardt iterations of the last shape refinement round's settling (the
-    /// others take `settle::ITERATIONS`): the track's poses as the smoothing gets them,
-    /// solved closer to the minimum. The first round's settling is the adapted one
-    /// ([`TrackOptions::adaptive_settling`]), so with fewer than 2 rounds this has no effect.
-    pub final_settling: usize,
     /// The user's pins (a model vertex ↔ an image point of a view at a frame); they are kept
     /// in the track file.
     pub pins: Vec<Pin>,
@@ -114,7 +109,6 @@ impl Default for TrackOptions {
             smoothing: smooth::DEFAULT_SMOOTHING,
             adaptive_smoothing: true,
             adaptive_settling: true,
-            final_settling: settle::FINAL_ITERATIONS,
             pins: Vec::new(),
         }
     }
@@ -1067,12 +1061,7 @@ impl Clip<'_> {
                 shares = self.adapt_settling(&shape, fits, progress, timings)?;
             } else {
                 let shares = shares.as_deref();
-                let iterations = if round + 1 == self.opts.shape_refinements {
-                    self.opts.final_settling
-                } else {
-                    settle::ITERATIONS
-                };
-                self.settle_weighted(&shape, fits, false, shares, iterations, progress, timings)?;
+                self.settle_weighted(&shape, fits, false, shares, progress, timings)?;
             }
         }
         Ok(shape)

@@ -29,18 +29,23 @@ use std::time::Instant;
 
 const P: usize = POSE_DOFS;
 
-/// Levenberg-Marquardt iterations of a settling solve.
-pub(super) const ITERATIONS: usize = 4;
+/// Levenberg-Marquardt iterations of a settling solve: steps taken. A trial step the cost
+/// rejects (the damping then raised 10×) does not count, up to [`TRIALS`] trials per
+/// iteration.
+const ITERATIONS: usize = 4;
 
-/// Levenberg-Marquardt iterations of the last settling of the shape refinement
-/// ([`super::TrackOptions::final_settling`]). Four leave that solve short of its minimum. On
-/// 84 synthetic clips (walk / jog / turn, seeds 1–28, 48 frames, 1.5 px matte noise) twelve
-/// took the mean joint error 0.907 → 0.903 % and the IoU against the true silhouette 0.9452 →
-/// 0.9457 (higher on 58 clips, lower on 22, by 0.0008 at most), error jitter 1.193 → 1.186 px;
-/// the tennis clip's 5 orderings all rose (mean IoU against the masks 0.7696 → 0.7769). Eight
-/// in every settling gained more on jogs (jogs 1–3 0.9454 → 0.9497) but lost on walks and
-/// took ×1.3–1.6 the time.
-pub(super) const FINAL_ITERATIONS: usize = 12;
+/// Trial steps a settling solve may make per iteration. A solve's first steps are near
+/// Gauss-Newton, and after them the damping has to rise 10–10⁵× before a step lowers the
+/// cost (most of a synthetic walk's settlings ended after 2 or 3 steps taken of 4). Counted
+/// as trials, as they were, the iterations stopped short; counted as steps taken, with twice
+/// as many trials allowed, on 84 synthetic clips (walk / jog / turn, seeds 1–28, 48 frames,
+/// 1.5 px matte noise) mean joint error 0.903 → 0.893 % of the height, IoU against the true
+/// silhouette 0.9457 → 0.9464 (higher on 53 clips, lower on 31), error jitter 1.186 →
+/// 1.173 px, frames below 0.85 8 → 5; 1.5 trials per iteration gave 0.900 % / 0.9460 /
+/// 1.168 px / 5. (Measured with the last settling at 12 steps; at 4, as the others now, the
+/// 42 clips of seeds 1–14 gave the same, 0.769 % / 0.9466 / 0.921 → 0.925 px / 1.) The
+/// last settling at 12 trials in place of 4 had gained 0.0005 of IoU on the 84 clips.
+const TRIALS: usize = 2;
 
 /// The share of the settling's weight that [`Clip::adapt_settling`] tries, and gives the
 /// frames whose motion the full weight rounds off.
@@ -71,20 +76,17 @@ impl Clip<'_> {
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
-        self.settle_weighted(shape, fits, rendered, None, ITERATIONS, progress, timings)
+        self.settle_weighted(shape, fits, rendered, None, progress, timings)
     }
 
     /// [`Clip::settle`] with the weight of frame t's second difference at `shares[t]` of the
-    /// full weight (all of it without `shares`), in `iterations` Levenberg-Marquardt
-    /// iterations.
-    #[allow(clippy::too_many_arguments)]
+    /// full weight (all of it without `shares`).
     pub(super) fn settle_weighted(
         &self,
         shape: &[f64],
         fits: &mut [FrameFit],
         rendered: bool,
         shares: Option<&[f64]>,
-        iterations: usize,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<(), TrackerError> {
@@ -138,9 +140,9 @@ impl Clip<'_> {
         let mut w = weights(&lin);
         let mut cost = total(&lin, &poses, &w);
         let mut mu = 1e-3;
-        let mut done = 0;
-        while done < iterations && mu <= 1e4 {
-            if !progress("settling", done, iterations) {
+        let (mut done, mut trials) = (0, 0);
+        while done < ITERATIONS && trials < TRIALS * ITERATIONS && mu <= 1e4 {
+            if !progress("settling", done, ITERATIONS) {
                 return Err(TrackerError::Aborted);
             }
             let Some(step) = solve_step(&lin, &poses, &w, mu) else {
@@ -154,8 +156,9 @@ impl Clip<'_> {
                 .into_par_iter()
                 .map(|t| energy(t, &trial[t], None, false))
                 .collect();
-            done += 1;
+            trials += 1;
             if total(&tried, &trial, &w) < cost {
+                done += 1;
                 poses = trial;
                 lin = tried
                     .into_par_iter()
@@ -173,7 +176,7 @@ impl Clip<'_> {
             (f.pose, f.error, f.views) = (p, l.error, l.views);
         }
         timings.local += t0.elapsed().as_secs_f64();
-        progress("settling", iterations, iterations);
+        progress("settling", ITERATIONS, ITERATIONS);
         Ok(())
     }
 
@@ -200,15 +203,7 @@ impl Clip<'_> {
         let mut weak = fits.to_vec();
         self.settle(shape, fits, false, progress, timings)?;
         let all_weak = vec![WEAK; n];
-        self.settle_weighted(
-            shape,
-            &mut weak,
-            false,
-            Some(&all_weak),
-            ITERATIONS,
-            progress,
-            timings,
-        )?;
+        self.settle_weighted(shape, &mut weak, false, Some(&all_weak), progress, timings)?;
         let rest = self.model.rest_shape(shape);
         let poses = |fits: &[FrameFit]| -> Vec<Pose> { fits.iter().map(|f| f.pose).collect() };
         let at_full = self.xor_shares(&rest, &poses(fits));
@@ -219,15 +214,7 @@ impl Clip<'_> {
             return Ok(None);
         }
         fits.clone_from_slice(&start);
-        self.settle_weighted(
-            shape,
-            fits,
-            false,
-            Some(&shares),
-            ITERATIONS,
-            progress,
-            timings,
-        )?;
+        self.settle_weighted(shape, fits, false, Some(&shares), progress, timings)?;
         Ok(Some(shares))
     }
 
