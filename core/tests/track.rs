@@ -639,19 +639,10 @@ fn adaptive_settling_follows_a_jog_closer_than_a_fixed_weight() {
 /// error 1.432 → 1.345 %, error jitter 3.01 → 1.39 px).
 #[test]
 fn settling_counts_the_steps_it_takes() {
-    let (truth, frames, mattes) = noisy_clip(Motion::Jog, 48, 8);
-    let t = track_monocular(
-        &frames,
-        &mattes,
-        truth.first_frame,
-        &TrackOptions::default(),
-    );
-    let e = evaluation(&t, &truth, &mattes);
-    let (mean, worst) = (e.mean_iou_truth.unwrap(), e.min_iou_truth.unwrap());
-    println!("mean IoU vs truth {mean:.4}, worst frame {worst:.3}");
+    let (mean, worst, below) = iou_of_default_track(Motion::Jog, 8);
     assert!(
         worst >= 0.85 && mean > 0.914,
-        "mean IoU vs truth {mean:.4}, worst frame {worst:.3}"
+        "mean IoU vs truth {mean:.4}, frames {below:?} below 0.85, the worst at {worst:.3}"
     );
 }
 
@@ -661,7 +652,17 @@ fn settling_counts_the_steps_it_takes() {
 /// frame falls below 0.85 (mean IoU 0.929 → 0.943, the worst frame 0.713 → 0.915).
 #[test]
 fn a_stretch_taken_from_its_mirror_is_repaired() {
-    let (truth, frames, mattes) = noisy_clip(Motion::Turn, 48, 1);
+    let (_, worst, below) = iou_of_default_track(Motion::Turn, 1);
+    assert!(
+        worst >= 0.85,
+        "frames {below:?} below 0.85, the worst at {worst:.3}"
+    );
+}
+
+/// A 48-frame synthetic clip (1.5 px matte noise) tracked with the default options: its mean
+/// and worst IoU against the true silhouette, and the frames below 0.85.
+fn iou_of_default_track(motion: Motion, seed: u64) -> (f64, f64, Vec<i64>) {
+    let (truth, frames, mattes) = noisy_clip(motion, 48, seed);
     let t = track_monocular(
         &frames,
         &mattes,
@@ -671,16 +672,13 @@ fn a_stretch_taken_from_its_mirror_is_repaired() {
     let e = evaluation(&t, &truth, &mattes);
     let (mean, worst) = (e.mean_iou_truth.unwrap(), e.min_iou_truth.unwrap());
     println!("mean IoU vs truth {mean:.4}, worst frame {worst:.3}");
-    let below: Vec<i64> = e
+    let below = e
         .frames
         .iter()
         .filter(|f| f.iou_truth.unwrap() < 0.85)
         .map(|f| f.frame)
         .collect();
-    assert!(
-        worst >= 0.85,
-        "frames {below:?} below 0.85, the worst at {worst:.3}"
-    );
+    (mean, worst, below)
 }
 
 /// A walk whose right forearm is hidden behind the body in the first frame, which the first
