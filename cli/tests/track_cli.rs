@@ -57,14 +57,15 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// Seed 3: its automatic track is off at the start (frame 2 6.74 px; pinned 1.04 px), so the
-/// pins have something to pull; seed 6's worst frame was 1.06 px once the contour term lost
-/// its half pixel, and seven pins only took it to 0.87 px.
+/// Seed 7: its automatic track is off at the start (frame 2 1.92 px; pinned 0.97 px), so the
+/// pins have something to pull. Seed 3's was 6.74 px until settling counted the steps it
+/// takes (1.13 px since, pinned 0.95 px); seed 6's worst frame was 1.06 px once the contour
+/// term lost its half pixel, and seven pins only took it to 0.87 px.
 #[test]
 fn tracks_a_synthetic_walk_and_evaluates_it() {
     let dir = tmp("walk");
     let d = dir.to_str().unwrap();
-    synth(d, &["--motion", "walk", "--frames", "8", "--seed", "3"]);
+    synth(d, &["--motion", "walk", "--frames", "8", "--seed", "7"]);
     let fit = format!("{d}/fit.track");
     let out = track_clip(d, &["-o", &fit]);
     assert_ok(&out);
