@@ -363,6 +363,15 @@ fn scan(
         if !(ca.drawn && cb.drawn && cc.drawn) {
             continue;
         }
+        // Culled before its bounds are taken (with `Faces::Front`, half the triangles).
+        let v = t.map(|i| uvz[i as usize]);
+        let tri = Triangle {
+            v,
+            area: edge(v[0], v[1], v[2][0], v[2][1]),
+        };
+        if tri.area == 0.0 || (faces == Faces::Front && tri.area > 0.0) {
+            continue;
+        }
         // Pixel centres inside the triangle's bounding box, clipped to the image.
         let x0 = ca.first[0].min(cb.first[0]).min(cc.first[0]).max(0);
         let x1 = ca.last[0]
@@ -379,14 +388,6 @@ fn scan(
             .min(height as i64 - 1)
             .min(window.y1 as i64 - 1);
         if x0 > x1 || y0 > y1 {
-            continue;
-        }
-        let v = t.map(|i| uvz[i as usize]);
-        let tri = Triangle {
-            v,
-            area: edge(v[0], v[1], v[2][0], v[2][1]),
-        };
-        if tri.area == 0.0 || (faces == Faces::Front && tri.area > 0.0) {
             continue;
         }
         let xs = [x0 as usize, x1 as usize];

@@ -637,7 +637,8 @@ struct Trial {
     shape: Vec<f64>,
     /// The rest shape of `shape` where the shape is solved (else it is the fit's own).
     rest: Option<RestShape>,
-    cost: f64,
+    /// Its energy, the cost alone (no Jacobians).
+    ne: Normal,
     /// The model's silhouettes there.
     seen: Vec<ModelView>,
 }
@@ -725,7 +726,7 @@ pub fn fit_seen(
             pose: new_pose,
             shape: new_shape,
             rest: new_rest,
-            cost: trial.cost,
+            ne: trial,
             seen,
         })
     };
@@ -741,7 +742,7 @@ pub fn fit_seen(
                 let (t, after) = rayon::join(
                     || {
                         let t = attempt(&ne, &pose, &shape, &rest, mu);
-                        let better = t.as_ref().is_some_and(|t| t.cost < ne.cost);
+                        let better = t.as_ref().is_some_and(|t| t.ne.cost < ne.cost);
                         taken.store(better, Ordering::Relaxed);
                         t
                     },
@@ -760,20 +761,26 @@ pub fn fit_seen(
             mu *= 10.0;
             continue;
         };
-        if t.cost < ne.cost {
+        if t.ne.cost < ne.cost {
             next = None;
-            let (ne2, views2) = linearise(
-                model,
-                t.rest.as_ref().unwrap_or(&rest),
-                &t.shape,
-                &t.pose,
-                Some(t.seen),
-                targets,
-                s,
-                solve_shape,
-                true,
-            );
-            debug_assert_eq!(ne2.cost, t.cost);
+            // The last step's Jacobians would not be used.
+            let (ne2, views2) = if i + 1 == s.iterations {
+                (t.ne, t.seen)
+            } else {
+                let taken = linearise(
+                    model,
+                    t.rest.as_ref().unwrap_or(&rest),
+                    &t.shape,
+                    &t.pose,
+                    Some(t.seen),
+                    targets,
+                    s,
+                    solve_shape,
+                    true,
+                );
+                debug_assert_eq!(taken.0.cost, t.ne.cost);
+                taken
+            };
             let gain = (ne.cost - ne2.cost) / ne.cost.max(1e-12);
             (pose, shape) = (t.pose, t.shape);
             if let Some(r) = t.rest {

@@ -160,11 +160,18 @@ impl Clip<'_> {
             if total(&tried, &trial, &w) < cost {
                 done += 1;
                 poses = trial;
-                lin = tried
-                    .into_par_iter()
-                    .enumerate()
-                    .map(|(t, l)| energy(t, &poses[t], Some(l.views), true))
-                    .collect();
+                // The last step's Jacobians would not be used: its error and silhouettes are
+                // the trial's.
+                let last = done == ITERATIONS || trials == TRIALS * ITERATIONS;
+                lin = if last {
+                    tried
+                } else {
+                    tried
+                        .into_par_iter()
+                        .enumerate()
+                        .map(|(t, l)| energy(t, &poses[t], Some(l.views), true))
+                        .collect()
+                };
                 w = weights(&lin);
                 cost = total(&lin, &poses, &w);
                 mu = (mu * 0.3).max(1e-7);
