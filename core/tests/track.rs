@@ -659,9 +659,9 @@ fn a_stretch_taken_from_its_mirror_is_repaired() {
     );
 }
 
-/// A 48-frame synthetic clip (1.5 px matte noise) tracked with the default options: its mean
-/// and worst IoU against the true silhouette, and the frames below 0.85.
-fn iou_of_default_track(motion: Motion, seed: u64) -> (f64, f64, Vec<i64>) {
+/// A 48-frame synthetic clip (1.5 px matte noise) tracked with the default options: the
+/// track, the true track and the mattes.
+fn default_track(motion: Motion, seed: u64) -> (Track, Track, Vec<Mask>) {
     let (truth, frames, mattes) = noisy_clip(motion, 48, seed);
     let t = track_monocular(
         &frames,
@@ -669,6 +669,13 @@ fn iou_of_default_track(motion: Motion, seed: u64) -> (f64, f64, Vec<i64>) {
         truth.first_frame,
         &TrackOptions::default(),
     );
+    (t, truth, mattes)
+}
+
+/// [`default_track`]'s mean and worst IoU against the true silhouette, and the frames below
+/// 0.85.
+fn iou_of_default_track(motion: Motion, seed: u64) -> (f64, f64, Vec<i64>) {
+    let (t, truth, mattes) = default_track(motion, seed);
     let e = evaluation(&t, &truth, &mattes);
     let (mean, worst) = (e.mean_iou_truth.unwrap(), e.min_iou_truth.unwrap());
     println!("mean IoU vs truth {mean:.4}, worst frame {worst:.3}");
@@ -715,13 +722,7 @@ fn a_head_held_turned_is_turned_forward() {
 /// Tracks a 48-frame noisy clip: the mean error (radians) of DOF `name` and the mean IoU
 /// against the true silhouette.
 fn dof_error_and_iou(motion: Motion, seed: u64, name: &str) -> (f64, f64) {
-    let (truth, frames, mattes) = noisy_clip(motion, 48, seed);
-    let t = track_monocular(
-        &frames,
-        &mattes,
-        truth.first_frame,
-        &TrackOptions::default(),
-    );
+    let (t, truth, mattes) = default_track(motion, seed);
     let d = Pose::dof(name).unwrap();
     let error = t
         .frames
