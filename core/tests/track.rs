@@ -636,12 +636,26 @@ fn adaptive_settling_follows_a_jog_closer_than_a_fixed_weight() {
 /// Settling counts the steps it takes as its iterations, not the trials its cost rejects: a
 /// jog (seed 8, 48 frames) whose frame 32 settled at 0.838 of IoU against the true
 /// silhouette keeps every frame above 0.85 (the worst 0.886; mean IoU 0.9132 → 0.9151, joint
-/// error 1.432 → 1.345 %, error jitter 3.01 → 1.39 px).
+/// error 1.432 → 1.345 %, error jitter 3.01 → 1.39 px; since the refined track is repaired
+/// too, 0.858 / 0.9150 / 1.366 % / 3.22 px).
 #[test]
 fn settling_counts_the_steps_it_takes() {
     let (mean, worst, below) = iou_of_default_track(Motion::Jog, 8);
     assert!(
         worst >= 0.85 && mean > 0.914,
+        "mean IoU vs truth {mean:.4}, frames {below:?} below 0.85, the worst at {worst:.3}"
+    );
+}
+
+/// A jog (seed 20, 48 frames) whose frames 16–18 the refined, settled track leaves well off
+/// their mattes (a joint 17 px off; the worst frame 0.841 of IoU against the true
+/// silhouette): the refined track is repaired too, and settled again, and every frame keeps
+/// above 0.85 (the worst 0.874; mean IoU 0.9440 → 0.9539, joint error 0.796 → 0.660 %).
+#[test]
+fn the_refined_track_is_repaired() {
+    let (mean, worst, below) = iou_of_default_track(Motion::Jog, 20);
+    assert!(
+        worst >= 0.85 && mean > 0.95,
         "mean IoU vs truth {mean:.4}, frames {below:?} below 0.85, the worst at {worst:.3}"
     );
 }

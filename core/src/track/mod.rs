@@ -1030,7 +1030,8 @@ impl Clip<'_> {
     /// [`TrackOptions::shape_refinements`] rounds of the keyframe shape solve from the settled
     /// track `fits` of shape `shape`, each followed by settling the track with the new shape.
     /// The keyframes start from settled poses, so each is refitted in few iterations
-    /// ([`KEYFRAME_REFIT_ITERATIONS`]).
+    /// ([`KEYFRAME_REFIT_ITERATIONS`]). Returns the shape, and the shares of the settling's
+    /// weight the rounds took per frame ([`Clip::adapt_settling`]; None: the full weight).
     /// On 21 synthetic monocular clips (seeds 8–14) four rounds took the mean joint error
     /// from 1.54 to 1.31 % of the height, lower in 20 clips and level in one. The shape keeps
     /// moving towards the truth for many rounds. With the poses moved by the shape step, on
@@ -1043,12 +1044,12 @@ impl Clip<'_> {
         fits: &mut [FrameFit],
         progress: Progress,
         timings: &mut Timings,
-    ) -> Result<Vec<f64>, TrackerError> {
+    ) -> Result<(Vec<f64>, Option<Vec<f64>>), TrackerError> {
         // Without settling the frames would keep poses fitted to the old shape. Calibrated
         // views solve the shape to convergence already; refined, a 4-view jog's 3D joint
         // error went 2.0 → 2.6 cm.
         if !self.opts.solve_shape || !self.settles(fits.len()) || self.metric() {
-            return Ok(shape);
+            return Ok((shape, None));
         }
         let keys = keyframes(fits.len(), self.opts.keyframes);
         // The settling's weight per frame is adapted to the motion in the first round and
@@ -1064,7 +1065,7 @@ impl Clip<'_> {
                 self.settle_weighted(&shape, fits, false, shares, progress, timings)?;
             }
         }
-        Ok(shape)
+        Ok((shape, shares))
     }
 
     /// Initial candidates refitted locally at the first frame, best first by
@@ -1419,14 +1420,14 @@ fn run(
     let mut fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
     let repairs = opts.repair && inputs.len() == 1;
     if repairs {
-        fits = clip.repair(&shape, fits, progress, &mut timings)?;
+        fits = clip.repair(&shape, fits, true, progress, &mut timings)?;
     }
     if opts.turns {
         let passed: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
         fits = clip.resolve_turns(&shape, fits, progress, &mut timings)?;
         // A stretch taken from its mirror's run is repaired as the pass was.
         if repairs && fits.iter().zip(&passed).any(|(f, p)| f.pose != *p) {
-            fits = clip.repair(&shape, fits, progress, &mut timings)?;
+            fits = clip.repair(&shape, fits, true, progress, &mut timings)?;
         }
     }
     clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
@@ -1439,7 +1440,25 @@ fn run(
             fits = whole.face_forward(fits, progress, &mut timings)?;
         }
     }
-    let shape = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
+    let (shape, shares) = clip.refine_shape(shape, &mut fits, progress, &mut timings)?;
+    // The refined track's bad stretches are repaired as the pass's were, at its final shape,
+    // and the track settled again (at the refinement's shares) where that changed it:
+    // settling and the refinement can leave frames well off their mattes, which a backward
+    // run from the good frame after them mends. The pass's jumps are not stretches here:
+    // their frames have been settled and refined since (with them, re-tracked on a 24-frame
+    // walk of `bench track`: +0.04 s per frame). On 84 synthetic clips (walk / jog / turn,
+    // seeds 1–28, 48 frames, 1.5 px matte noise): mean joint error 0.893 → 0.877 % of the
+    // height, IoU against the true silhouette 0.9464 → 0.9470, error jitter 1.180 → 1.070
+    // px, frames below 0.85 5 → 4 (with the jumps 0.875 %, 0.9471, 1.068 px, 4; settled at
+    // the full weight 0.878 %, 0.9462, 1.019 px, 7).
+    if repairs {
+        let refined: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
+        fits = clip.repair(&shape, fits, false, progress, &mut timings)?;
+        if fits.iter().zip(&refined).any(|(f, p)| f.pose != *p) {
+            let shares = shares.as_deref();
+            clip.settle_weighted(&shape, &mut fits, true, shares, progress, &mut timings)?;
+        }
+    }
     let settled = clip.settles(fits.len());
     clip.smooth(&shape, &mut fits, settled, progress, &mut timings)?;
     let cams = clip.views.iter().map(|v| v.cam.clone()).collect();

@@ -9,6 +9,9 @@
 //! pair relabelled, a limb angle changed by more than [`LIMB_JUMP`]) was wrong on one side of
 //! the jump, often the side before it, where the fit had not yet found its way back, and its
 //! XOR there need not stand out: the [`BEFORE_JUMP`] frames before a jump are a stretch too.
+//! The repair runs on the pass, again where the turns test took a stretch from its mirror,
+//! and once more on the refined, settled track, at its final shape and on its bad frames only
+//! (settled again where it changes).
 
 use super::{median, relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
 use crate::model::{Pose, POSE_DOFS};
@@ -39,11 +42,12 @@ const BEFORE_JUMP: usize = 6;
 
 impl Clip<'_> {
     /// Track `fits` (a pass over this one-view clip) with its bad stretches repaired by
-    /// backward runs.
+    /// backward runs; `jumps`: whether the frames before the pass's jumps are stretches too.
     pub(super) fn repair(
         &self,
         shape: &[f64],
         mut fits: Vec<FrameFit>,
+        jumps: bool,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
@@ -56,7 +60,11 @@ impl Clip<'_> {
         let areas: Vec<f64> = (0..n)
             .map(|t| self.views[0].mattes[t].area().max(1) as f64)
             .collect();
-        let stretches = joined([bad_stretches(&xor, &areas), before_jumps(&fits)].concat());
+        let mut stretches = bad_stretches(&xor, &areas);
+        if jumps {
+            stretches.extend(before_jumps(&fits));
+        }
+        let stretches = joined(stretches);
         if stretches.is_empty() {
             timings.repair += t0.elapsed().as_secs_f64();
             return Ok(fits);
@@ -262,7 +270,7 @@ mod tests {
         let kept: Vec<Pose> = fits[bad + 1..].iter().map(|f| f.pose).collect();
         let mut timings = Timings::default();
         let fits = clip
-            .repair(&scene.shape, fits, &|_, _, _| true, &mut timings)
+            .repair(&scene.shape, fits, true, &|_, _, _| true, &mut timings)
             .unwrap();
         let after: Vec<f64> = (0..n).map(|t| error(t, &fits[t].pose)).collect();
         println!("before {before:.1?}\nafter {after:.1?}");
