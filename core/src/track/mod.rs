@@ -1448,7 +1448,7 @@ fn run(
     // their frames have been settled and refined since (with them, re-tracked on a 24-frame
     // walk of `bench track`: +0.04 s per frame). On 84 synthetic clips (walk / jog / turn,
     // seeds 1–28, 48 frames, 1.5 px matte noise): mean joint error 0.893 → 0.877 % of the
-    // height, IoU against the true silhouette 0.9464 → 0.9470, error jitter 1.180 → 1.070
+    // height, IoU against the true silhouette 0.9464 → 0.9470, error jitter 1.180 → 1.071
     // px, frames below 0.85 5 → 4 (with the jumps 0.875 %, 0.9471, 1.068 px, 4; settled at
     // the full weight 0.878 %, 0.9462, 1.019 px, 7).
     if repairs {
