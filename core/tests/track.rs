@@ -640,11 +640,8 @@ fn adaptive_settling_follows_a_jog_closer_than_a_fixed_weight() {
 /// too, 0.858 / 0.9150 / 1.366 % / 3.22 px).
 #[test]
 fn settling_counts_the_steps_it_takes() {
-    let (mean, worst, below) = iou_of_default_track(Motion::Jog, 8);
-    assert!(
-        worst >= 0.85 && mean > 0.914,
-        "mean IoU vs truth {mean:.4}, frames {below:?} below 0.85, the worst at {worst:.3}"
-    );
+    let mean = mean_iou_with_no_frame_below_085(Motion::Jog, 8);
+    assert!(mean > 0.914, "mean IoU vs truth {mean:.4}");
 }
 
 /// A jog (seed 20, 48 frames) whose frames 16–18 the refined, settled track leaves well off
@@ -653,11 +650,8 @@ fn settling_counts_the_steps_it_takes() {
 /// above 0.85 (the worst 0.874; mean IoU 0.9440 → 0.9539, joint error 0.796 → 0.660 %).
 #[test]
 fn the_refined_track_is_repaired() {
-    let (mean, worst, below) = iou_of_default_track(Motion::Jog, 20);
-    assert!(
-        worst >= 0.85 && mean > 0.95,
-        "mean IoU vs truth {mean:.4}, frames {below:?} below 0.85, the worst at {worst:.3}"
-    );
+    let mean = mean_iou_with_no_frame_below_085(Motion::Jog, 20);
+    assert!(mean > 0.95, "mean IoU vs truth {mean:.4}");
 }
 
 /// A turn whose stretch through facing away the turns test takes from its mirror's run (the
@@ -666,11 +660,7 @@ fn the_refined_track_is_repaired() {
 /// frame falls below 0.85 (mean IoU 0.929 → 0.943, the worst frame 0.713 → 0.915).
 #[test]
 fn a_stretch_taken_from_its_mirror_is_repaired() {
-    let (_, worst, below) = iou_of_default_track(Motion::Turn, 1);
-    assert!(
-        worst >= 0.85,
-        "frames {below:?} below 0.85, the worst at {worst:.3}"
-    );
+    mean_iou_with_no_frame_below_085(Motion::Turn, 1);
 }
 
 /// A 48-frame synthetic clip (1.5 px matte noise) tracked with the default options: the
@@ -686,20 +676,24 @@ fn default_track(motion: Motion, seed: u64) -> (Track, Track, Vec<Mask>) {
     (t, truth, mattes)
 }
 
-/// [`default_track`]'s mean and worst IoU against the true silhouette, and the frames below
-/// 0.85.
-fn iou_of_default_track(motion: Motion, seed: u64) -> (f64, f64, Vec<i64>) {
+/// [`default_track`]'s mean IoU against the true silhouette, asserting that no frame's is
+/// below 0.85.
+fn mean_iou_with_no_frame_below_085(motion: Motion, seed: u64) -> f64 {
     let (t, truth, mattes) = default_track(motion, seed);
     let e = evaluation(&t, &truth, &mattes);
     let (mean, worst) = (e.mean_iou_truth.unwrap(), e.min_iou_truth.unwrap());
     println!("mean IoU vs truth {mean:.4}, worst frame {worst:.3}");
-    let below = e
+    let below: Vec<i64> = e
         .frames
         .iter()
         .filter(|f| f.iou_truth.unwrap() < 0.85)
         .map(|f| f.frame)
         .collect();
-    (mean, worst, below)
+    assert!(
+        worst >= 0.85,
+        "frames {below:?} below 0.85, the worst at {worst:.3} (mean IoU vs truth {mean:.4})"
+    );
+    mean
 }
 
 /// A walk whose right forearm is hidden behind the body in the first frame, which the first
