@@ -644,13 +644,17 @@ fn settling_counts_the_steps_it_takes() {
     assert!(mean > 0.914, "mean IoU vs truth {mean:.4}");
 }
 
-/// A jog (seed 20, 48 frames) whose frames 16–18 the refined, settled track leaves well off
-/// their mattes (a joint 17 px off; the worst frame 0.841 of IoU against the true
-/// silhouette): the refined track is repaired too, and settled again, and every frame keeps
-/// above 0.85 (the worst 0.874; mean IoU 0.9440 → 0.9539, joint error 0.796 → 0.660 %).
+/// A walk (seed 24, 48 frames) whose refined, settled track has the bent knee on the wrong
+/// leg over frames 36–44 (a joint up to 51 px off, the worst frame 0.838 of IoU against the
+/// true silhouette): the refined track is repaired too, each bad stretch widened over the
+/// frames around it that still fit worse than usual, and settled again, and every frame
+/// keeps above 0.85 (the worst 0.908; mean IoU 0.9410 → 0.9564, joint error 1.040 →
+/// 0.678 %). Without the widening the backward run started at frame 44, itself 20 px off,
+/// and kept the knees wrong (jog seed 20, which the repair mended without it, goes 0.874 →
+/// 0.891 at its worst with it).
 #[test]
 fn the_refined_track_is_repaired() {
-    let mean = mean_iou_with_no_frame_below_085(Motion::Jog, 20);
+    let mean = mean_iou_with_no_frame_below_085(Motion::Walk, 24);
     assert!(mean > 0.95, "mean IoU vs truth {mean:.4}");
 }
 

@@ -30,6 +30,7 @@ use crate::trackfile::{FrameTrack, Pin, Track, ViewFit};
 use fit::{FitSettings, FrameTarget, ModelView, SurfaceObs};
 use image::Gray;
 use mask::Mask;
+use repair::Stretches;
 use std::ops::RangeInclusive;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
@@ -1420,14 +1421,14 @@ fn run(
     let mut fits = clip.pass(&shape, &first[0].pose, progress, "frames", &mut timings)?;
     let repairs = opts.repair && inputs.len() == 1;
     if repairs {
-        fits = clip.repair(&shape, fits, true, progress, &mut timings)?;
+        fits = clip.repair(&shape, fits, Stretches::Pass, progress, &mut timings)?;
     }
     if opts.turns {
         let passed: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
         fits = clip.resolve_turns(&shape, fits, progress, &mut timings)?;
         // A stretch taken from its mirror's run is repaired as the pass was.
         if repairs && fits.iter().zip(&passed).any(|(f, p)| f.pose != *p) {
-            fits = clip.repair(&shape, fits, true, progress, &mut timings)?;
+            fits = clip.repair(&shape, fits, Stretches::Pass, progress, &mut timings)?;
         }
     }
     clip.settle(&shape, &mut fits, true, progress, &mut timings)?;
@@ -1450,10 +1451,13 @@ fn run(
     // seeds 1–28, 48 frames, 1.5 px matte noise): mean joint error 0.893 → 0.877 % of the
     // height, IoU against the true silhouette 0.9464 → 0.9470, error jitter 1.180 → 1.071
     // px, frames below 0.85 5 → 4 (with the jumps 0.875 %, 0.9471, 1.068 px, 4; settled at
-    // the full weight 0.878 %, 0.9462, 1.019 px, 7).
+    // the full weight 0.878 %, 0.9462, 1.019 px, 7). Its stretches are widened over the
+    // frames around them that still fit worse than usual (`Stretches::Settled`): 0.877 →
+    // 0.849 %, 0.9470 → 0.9478, 1.071 → 1.064 px, 4 → 0 frames (the stretch's end only:
+    // 0.855 %, 0.9477, 1.114 px, 0).
     if repairs {
         let refined: Vec<Pose> = fits.iter().map(|f| f.pose).collect();
-        fits = clip.repair(&shape, fits, false, progress, &mut timings)?;
+        fits = clip.repair(&shape, fits, Stretches::Settled, progress, &mut timings)?;
         if fits.iter().zip(&refined).any(|(f, p)| f.pose != *p) {
             let shares = shares.as_deref();
             clip.settle_weighted(&shape, &mut fits, true, shares, progress, &mut timings)?;

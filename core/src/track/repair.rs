@@ -10,8 +10,9 @@
 //! the jump, often the side before it, where the fit had not yet found its way back, and its
 //! XOR there need not stand out: the [`BEFORE_JUMP`] frames before a jump are a stretch too.
 //! The repair runs on the pass, again where the turns test took a stretch from its mirror,
-//! and once more on the refined, settled track, at its final shape and on its bad frames only
-//! (settled again where it changes).
+//! and once more on the refined, settled track, at its final shape ([`Stretches::Settled`]:
+//! its bad frames with the frames around them still above the usual; settled again where it
+//! changes).
 
 use super::{median, relabel, silhouette, Clip, FrameFit, Progress, Timings, TrackerError};
 use crate::model::{Pose, POSE_DOFS};
@@ -40,14 +41,29 @@ const LIMB_JUMP: f64 = 0.8;
 /// orderings of it 0.729 → 0.725, within what small changes move it by).
 const BEFORE_JUMP: usize = 6;
 
+/// The frames a repair tracks again.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Stretches {
+    /// A pass's: its bad frames, and the [`BEFORE_JUMP`] frames before each of its jumps.
+    Pass,
+    /// A settled track's: its bad frames, each stretch widened over the frames on either side
+    /// whose XOR still exceeds the clip's median by [`GAIN`]. Settling's smoothness spreads a
+    /// wrong stretch into the frames around it, so the frame after the bad ones need not be
+    /// good, and a backward run from it stays wrong; nor need the run reach back far enough
+    /// (synthetic walk seed 24: the bent knee on the wrong leg over frames 36–44, a joint up
+    /// to 51 px off, its last two frames 20 px off but under the bad threshold; walk seed 9:
+    /// frames 20–25 under it and 14–46 px off, before the bad ones).
+    Settled,
+}
+
 impl Clip<'_> {
-    /// Track `fits` (a pass over this one-view clip) with its bad stretches repaired by
-    /// backward runs; `jumps`: whether the frames before the pass's jumps are stretches too.
+    /// Track `fits` (a pass over this one-view clip, or its settled track) with its bad
+    /// stretches, chosen as `which` says, repaired by backward runs.
     pub(super) fn repair(
         &self,
         shape: &[f64],
         mut fits: Vec<FrameFit>,
-        jumps: bool,
+        which: Stretches,
         progress: Progress,
         timings: &mut Timings,
     ) -> Result<Vec<FrameFit>, TrackerError> {
@@ -60,8 +76,8 @@ impl Clip<'_> {
         let areas: Vec<f64> = (0..n)
             .map(|t| self.views[0].mattes[t].area().max(1) as f64)
             .collect();
-        let mut stretches = bad_stretches(&xor, &areas);
-        if jumps {
+        let mut stretches = bad_stretches(&xor, &areas, which == Stretches::Settled);
+        if which == Stretches::Pass {
             stretches.extend(before_jumps(&fits));
         }
         let stretches = joined(stretches);
@@ -166,16 +182,28 @@ impl Clip<'_> {
 }
 
 /// The stretches (first and last frame) of frames whose score `xor` exceeds the median share
-/// of the matte `area` by [`BAD`], joined across gaps of up to [`GAP`] frames.
-fn bad_stretches(xor: &[f64], area: &[f64]) -> Vec<(usize, usize)> {
+/// of the matte `area` by [`BAD`], joined across gaps of up to [`GAP`] frames; `widened`:
+/// each takes in the frames on either side that exceed the median by [`GAIN`].
+fn bad_stretches(xor: &[f64], area: &[f64], widened: bool) -> Vec<(usize, usize)> {
     let shares: Vec<f64> = xor.iter().zip(area).map(|(x, a)| x / a).collect();
     let usual = median(shares.clone());
-    joined(
+    let mut stretches = joined(
         (0..shares.len())
             .filter(|&t| shares[t] > usual + BAD)
             .map(|t| (t, t))
             .collect(),
-    )
+    );
+    if widened {
+        for s in &mut stretches {
+            while s.0 > 0 && shares[s.0 - 1] > usual + GAIN {
+                s.0 -= 1;
+            }
+            while shares.get(s.1 + 1).is_some_and(|&x| x > usual + GAIN) {
+                s.1 += 1;
+            }
+        }
+    }
+    joined(stretches)
 }
 
 /// The stretches of [`BEFORE_JUMP`] frames before each frame where the pass `fits` jumps: a
@@ -270,7 +298,13 @@ mod tests {
         let kept: Vec<Pose> = fits[bad + 1..].iter().map(|f| f.pose).collect();
         let mut timings = Timings::default();
         let fits = clip
-            .repair(&scene.shape, fits, true, &|_, _, _| true, &mut timings)
+            .repair(
+                &scene.shape,
+                fits,
+                Stretches::Pass,
+                &|_, _, _| true,
+                &mut timings,
+            )
             .unwrap();
         let after: Vec<f64> = (0..n).map(|t| error(t, &fits[t].pose)).collect();
         println!("before {before:.1?}\nafter {after:.1?}");
@@ -283,14 +317,22 @@ mod tests {
 
     #[test]
     fn bad_frames_form_stretches_across_short_gaps() {
-        let area = vec![100.0; 12];
-        let mut xor = vec![10.0; 12];
+        let area = vec![100.0; 20];
+        let mut xor = vec![10.0; 20];
         for t in [0, 1, 5, 8, 9] {
             xor[t] = 20.0;
         }
         // Frames 5 and 8 are 2 good frames apart: one stretch; 1 and 5 are 3 apart: two.
-        assert_eq!(bad_stretches(&xor, &area), vec![(0, 1), (5, 9)]);
+        assert_eq!(bad_stretches(&xor, &area, false), vec![(0, 1), (5, 9)]);
         xor[5] = 13.0;
-        assert_eq!(bad_stretches(&xor, &area), vec![(0, 1), (8, 9)]);
+        assert_eq!(bad_stretches(&xor, &area, false), vec![(0, 1), (8, 9)]);
+        // Widened over the frames over 1 % above the median: frames 6 and 7 before the
+        // second stretch and 10 after it; frames 2 and 11 (0.5 % above) stay out.
+        xor[5] = 10.0;
+        for (t, x) in [(2, 10.5), (6, 11.5), (7, 11.5), (10, 11.5), (11, 10.5)] {
+            xor[t] = x;
+        }
+        assert_eq!(bad_stretches(&xor, &area, false), vec![(0, 1), (8, 9)]);
+        assert_eq!(bad_stretches(&xor, &area, true), vec![(0, 1), (6, 10)]);
     }
 }
