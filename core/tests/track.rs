@@ -649,7 +649,7 @@ fn settling_counts_the_steps_it_takes() {
 /// true silhouette): the refined track is repaired too, each bad stretch widened over the
 /// frames around it that still fit worse than usual, and settled again, and every frame
 /// keeps above 0.85 (the worst 0.908; mean IoU 0.9410 → 0.9564, joint error 1.040 →
-/// 0.678 %). Without the widening the backward run started at frame 44, itself 20 px off,
+/// 0.678 %). Without the widening the backward run started at frame 44, itself 21 px off,
 /// and kept the knees wrong (jog seed 20, which the repair mended without it, goes 0.874 →
 /// 0.891 at its worst with it).
 #[test]

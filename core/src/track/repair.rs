@@ -51,8 +51,9 @@ pub(super) enum Stretches {
     /// wrong stretch into the frames around it, so the frame after the bad ones need not be
     /// good, and a backward run from it stays wrong; nor need the run reach back far enough
     /// (synthetic walk seed 24: the bent knee on the wrong leg over frames 36–44, a joint up
-    /// to 51 px off, its last two frames 20 px off but under the bad threshold; walk seed 9:
-    /// frames 20–25 under it and 14–46 px off, before the bad ones).
+    /// to 51 px off, and frame 44, after the bad ones, still 21 px off but under the bad
+    /// threshold; walk seed 9: frames 20–25, before the bad ones, 14–46 px off and under
+    /// it).
     Settled,
 }
 
